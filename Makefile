@@ -1,0 +1,42 @@
+# The two commands: `make test` and `make train` both work as the first command on a fresh clone.
+# `make install` creates .venv and installs the package editable; the stamp file re-runs it only when
+# pyproject.toml changes.
+
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+ARGS   ?=
+
+# A machine without a CUDA GPU gets the CPU wheel of torch first, so that the plain `torch`
+# requirement is already satisfied and pip never pulls the multi-GB CUDA build.
+HAS_CUDA := $(shell nvidia-smi -L >/dev/null 2>&1 && echo yes || echo no)
+TORCH_CPU := torch==2.13.0
+
+.PHONY: install test train clean-venv help
+
+help:
+	@echo "make test     install (once) and run the test suite"
+	@echo "make train    install (once) and run the main job on the embedded synthetic world"
+	@echo "make install  create $(VENV) and install superdepth editable with its dev extra"
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+ifeq ($(HAS_CUDA),no)
+	$(PY) -m pip install --quiet $(TORCH_CPU)
+endif
+	$(PY) -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+install: $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest $(ARGS)
+
+train: $(STAMP)
+	@echo "superdepth: training (superdepth-train, the 'quick' experiment on the synthetic world) arrives with the Training issue."
+	@echo "Until then: '$(PY) -m superdepth.data.synthetic.cli --help' renders the embedded world."
+
+clean-venv:
+	rm -rf $(VENV)

@@ -1,0 +1,84 @@
+"""Appearance matching: SSIM on 3x3 windows and the per-pixel photometric error of Eq. 4 / Eq. 8."""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+# Stabilisers of SSIM for images in [0, 1] (data range L = 1): C1 = (0.01 L)^2, C2 = (0.03 L)^2.
+SSIM_C1 = 0.01**2
+SSIM_C2 = 0.03**2
+
+
+def _check_image_pair(x: Tensor, y: Tensor, names: tuple[str, str]) -> None:
+    for value, name in zip((x, y), names):
+        if not isinstance(value, Tensor):
+            raise TypeError(f"{name} must be a torch.Tensor, got {type(value).__name__}")
+        if value.dim() != 4:
+            raise ValueError(f"{name} must have shape (B, C, H, W), got {tuple(value.shape)}")
+    if x.shape != y.shape:
+        raise ValueError(
+            f"{names[0]} and {names[1]} must have the same shape, got {tuple(x.shape)} and {tuple(y.shape)}"
+        )
+
+
+def _local_mean(image: Tensor) -> Tensor:
+    """3x3 box mean with reflection padding (the border pixel is not repeated); keeps (H, W)."""
+    return F.avg_pool2d(F.pad(image, (1, 1, 1, 1), mode="reflect"), kernel_size=3, stride=1)
+
+
+def ssim(x: Tensor, y: Tensor) -> Tensor:
+    """Structural similarity map of two images on 3x3 windows.
+
+    Local moments are 3x3 box averages over a reflection-padded image (Godard et al. 2017, monodepth2),
+    with ``C1 = 0.01**2`` and ``C2 = 0.03**2`` for images in [0, 1]; no extra epsilon, so two identical
+    images score exactly 1 everywhere, flat regions included.
+
+    Args:
+        x: (B, C, H, W) image, values in [0, 1]; H, W >= 2 (reflection padding needs a neighbour).
+        y: (B, C, H, W) image of the same shape.
+
+    Returns:
+        (B, C, H, W) SSIM per pixel and channel, in [-1, 1]; not clipped.
+    """
+    # kornia.metrics.ssim (0.9.2) is not used: its window is always a Gaussian with sigma 1.5, so it cannot
+    # express the 3x3 box window of the reference losses (a 3-tap Gaussian gives different moments).
+    _check_image_pair(x, y, ("x", "y"))
+    if x.shape[-2] < 2 or x.shape[-1] < 2:
+        raise ValueError(f"ssim needs images of at least 2x2 pixels for reflection padding, got {tuple(x.shape)}")
+    mu_x = _local_mean(x)
+    mu_y = _local_mean(y)
+    sigma_x = _local_mean(x * x) - mu_x * mu_x
+    sigma_y = _local_mean(y * y) - mu_y * mu_y
+    sigma_xy = _local_mean(x * y) - mu_x * mu_y
+    numerator = (2.0 * mu_x * mu_y + SSIM_C1) * (2.0 * sigma_xy + SSIM_C2)
+    denominator = (mu_x * mu_x + mu_y * mu_y + SSIM_C1) * (sigma_x + sigma_y + SSIM_C2)
+    return numerator / denominator
+
+
+def photometric_error(target: Tensor, reconstruction: Tensor, alpha: float) -> Tensor:
+    """Per-pixel appearance error ``alpha * clip((1 - SSIM) / 2, 0, 1) + (1 - alpha) * |target - reconstruction|``.
+
+    This is L_p of Eq. 4 (``alpha = alpha_1 = 0.85``) and L_pm of Eq. 8 (``alpha = alpha_2 = 0.05``) before
+    any spatial averaging.
+
+    Args:
+        target: (B, C, H, W) image I_t, values in [0, 1].
+        reconstruction: (B, C, H, W) synthesised target I_t_hat.
+        alpha: weight of the SSIM term, in [0, 1].
+
+    Returns:
+        (B, 1, H, W) error per pixel, averaged over the C channels.
+    """
+    if isinstance(alpha, bool) or not isinstance(alpha, (int, float)):
+        raise TypeError(f"alpha must be a float in [0, 1], got {type(alpha).__name__}")
+    if not 0.0 <= alpha <= 1.0:
+        raise ValueError(f"alpha must lie in [0, 1], got {alpha}")
+    _check_image_pair(target, reconstruction, ("target", "reconstruction"))
+    l1 = (target - reconstruction).abs().mean(dim=1, keepdim=True)
+    if alpha == 0.0:
+        # Skips SSIM entirely, which also lets alpha = 0 work on images smaller than 2x2.
+        return l1
+    dissimilarity = ((1.0 - ssim(target, reconstruction)) / 2.0).clamp(0.0, 1.0).mean(dim=1, keepdim=True)
+    return alpha * dissimilarity + (1.0 - alpha) * l1

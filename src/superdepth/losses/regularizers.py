@@ -1,0 +1,63 @@
+"""Disparity regularisers of Eq. 3: edge-aware smoothness (Eq. 5) and occlusion regularisation (Eq. 6)."""
+
+from __future__ import annotations
+
+from torch import Tensor
+
+
+def _check_disparity(disparity: Tensor) -> None:
+    if not isinstance(disparity, Tensor):
+        raise TypeError(f"disparity must be a torch.Tensor, got {type(disparity).__name__}")
+    if disparity.dim() != 4 or disparity.shape[1] != 1:
+        raise ValueError(f"disparity must have shape (B, 1, H, W), got {tuple(disparity.shape)}")
+
+
+def edge_aware_smoothness(disparity: Tensor, image: Tensor, mean_normalize: bool = False) -> Tensor:
+    """Edge-aware smoothness ``|dx d| exp(-|dx I|) + |dy d| exp(-|dy I|)`` (Eq. 5), averaged.
+
+    Gradients are forward differences between neighbouring pixels, so the x term has W - 1 columns and the
+    y term H - 1 rows; each is averaged over its own pixels and the batch, and the two means are added
+    (as in Godard et al. 2017 and monodepth2). The image gradient is averaged over channels before the
+    exponential.
+
+    Args:
+        disparity: (B, 1, H, W) disparity, fraction of image width.
+        image: (B, C, H, W) image at the disparity's resolution, values in [0, 1].
+        mean_normalize: divide each disparity map by its spatial mean first (monodepth2), which makes the term
+            invariant to the disparity's scale. Off by default: the paper uses the plain disparity.
+
+    Returns:
+        Scalar tensor.
+    """
+    _check_disparity(disparity)
+    if not isinstance(image, Tensor):
+        raise TypeError(f"image must be a torch.Tensor, got {type(image).__name__}")
+    if image.dim() != 4 or image.shape[0] != disparity.shape[0] or image.shape[-2:] != disparity.shape[-2:]:
+        raise ValueError(
+            f"image must have shape (B, C, H, W) = ({disparity.shape[0]}, C, {disparity.shape[2]}, "
+            f"{disparity.shape[3]}) to match disparity, got {tuple(image.shape)}"
+        )
+    if disparity.shape[-2] < 2 or disparity.shape[-1] < 2:
+        raise ValueError(f"smoothness needs at least 2x2 pixels, got disparity {tuple(disparity.shape)}")
+    if mean_normalize:
+        # The small constant only guards an all-zero map; disparities here are positive by construction.
+        disparity = disparity / (disparity.mean(dim=(2, 3), keepdim=True) + 1e-7)
+
+    disparity_dx = (disparity[..., :, :-1] - disparity[..., :, 1:]).abs()
+    disparity_dy = (disparity[..., :-1, :] - disparity[..., 1:, :]).abs()
+    image_dx = (image[..., :, :-1] - image[..., :, 1:]).abs().mean(dim=1, keepdim=True)
+    image_dy = (image[..., :-1, :] - image[..., 1:, :]).abs().mean(dim=1, keepdim=True)
+    return (disparity_dx * (-image_dx).exp()).mean() + (disparity_dy * (-image_dy).exp()).mean()
+
+
+def occlusion_regularization(disparity: Tensor) -> Tensor:
+    """Occlusion regularisation ``|d|`` (Eq. 6), averaged over pixels and batch; favours background depths.
+
+    Args:
+        disparity: (B, 1, H, W) disparity, fraction of image width.
+
+    Returns:
+        Scalar tensor.
+    """
+    _check_disparity(disparity)
+    return disparity.abs().mean()

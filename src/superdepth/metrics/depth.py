@@ -1,0 +1,312 @@
+"""Depth evaluation on the KITTI Eigen protocol (REFERENCE.md section 1).
+
+Per-image errors on the valid pixels, the Garg / Eigen crops, the disparity-to-depth step of the protocol,
+and `DepthMetrics`, a torchmetrics `Metric` that averages the per-image errors over images and
+synchronises across processes.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence, Union
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torchmetrics import Metric
+from torchmetrics.utilities import dim_zero_cat
+
+ArrayLike = Union[np.ndarray, torch.Tensor]
+
+DEPTH_ERROR_NAMES: tuple[str, ...] = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
+CROP_NAMES: tuple[str | None, ...] = ("garg", "eigen", None)
+
+# Fractions of (height, height, width, width) as in the reference evaluation code; the pixel bounds are
+# these times the GT size, truncated to int (the reference code casts with astype(np.int32)).
+_GARG_CROP_FRACTIONS = (0.40810811, 0.99189189, 0.03594771, 0.96405229)
+_EIGEN_CROP_FRACTIONS = (0.3324324, 0.91351351, 0.0359477, 0.96405229)
+
+
+def _as_float64_tensor(values: ArrayLike, name: str) -> torch.Tensor:
+    if isinstance(values, np.ndarray):
+        return torch.from_numpy(np.asarray(values, dtype=np.float64))
+    if isinstance(values, torch.Tensor):
+        return values.detach().to(torch.float64)
+    raise TypeError(f"{name} must be a numpy array or a torch tensor, got {type(values).__name__}")
+
+
+def _depth_error_tensors(gt: torch.Tensor, pred: torch.Tensor) -> torch.Tensor:
+    """The seven errors of `DEPTH_ERROR_NAMES`, stacked as a (7,) tensor; inputs already validated."""
+    thresh = torch.maximum(gt / pred, pred / gt)
+    a1 = (thresh < 1.25).to(gt.dtype).mean()
+    a2 = (thresh < 1.25**2).to(gt.dtype).mean()
+    a3 = (thresh < 1.25**3).to(gt.dtype).mean()
+    diff = gt - pred
+    abs_rel = (diff.abs() / gt).mean()
+    sq_rel = (diff**2 / gt).mean()
+    rmse = (diff**2).mean().sqrt()
+    rmse_log = ((gt.log() - pred.log()) ** 2).mean().sqrt()
+    return torch.stack([abs_rel, sq_rel, rmse, rmse_log, a1, a2, a3])
+
+
+def _validate_valid_pixels(gt: torch.Tensor, pred: torch.Tensor) -> None:
+    if gt.ndim != 1 or pred.ndim != 1:
+        raise ValueError(
+            f"gt and pred must be 1-D arrays of valid pixels, got shapes {tuple(gt.shape)} and {tuple(pred.shape)}"
+        )
+    if gt.shape != pred.shape:
+        raise ValueError(f"gt and pred must have the same shape, got {tuple(gt.shape)} and {tuple(pred.shape)}")
+    if gt.numel() == 0:
+        raise ValueError("gt and pred are empty: an image needs at least one valid pixel")
+    for name, values in (("gt", gt), ("pred", pred)):
+        if not torch.isfinite(values).all():
+            raise ValueError(f"{name} contains {int((~torch.isfinite(values)).sum())} non-finite values")
+        if not (values > 0).all():
+            raise ValueError(
+                f"{name} must be positive depths in metres, got {int((values <= 0).sum())} values <= 0 "
+                f"(min {float(values.min()):g})"
+            )
+
+
+def compute_depth_errors(gt: ArrayLike, pred: ArrayLike) -> dict[str, float]:
+    """Depth errors of one image on its valid pixels (REFERENCE.md section 1).
+
+    Args:
+        gt: (N,) ground-truth depth in metres, positive and finite (numpy or torch).
+        pred: (N,) predicted depth in metres, positive and finite, same length as `gt`.
+
+    Returns:
+        Python floats keyed `abs_rel, sq_rel, rmse, rmse_log, a1, a2, a3`, computed in float64.
+
+    Raises:
+        ValueError: shapes differ or are not 1-D, input is empty, or values are non-finite or <= 0.
+    """
+    gt_t = _as_float64_tensor(gt, "gt")
+    pred_t = _as_float64_tensor(pred, "pred").to(gt_t.device)
+    _validate_valid_pixels(gt_t, pred_t)
+    errors = _depth_error_tensors(gt_t, pred_t).tolist()
+    return dict(zip(DEPTH_ERROR_NAMES, errors))
+
+
+def _crop_mask_from_fractions(height: int, width: int, fractions: Sequence[float]) -> torch.Tensor:
+    if height <= 0 or width <= 0:
+        raise ValueError(f"height and width must be positive, got {height}x{width}")
+    top, bottom = int(fractions[0] * height), int(fractions[1] * height)
+    left, right = int(fractions[2] * width), int(fractions[3] * width)
+    mask = torch.zeros(height, width, dtype=torch.bool)
+    mask[top:bottom, left:right] = True
+    return mask
+
+
+def garg_crop_mask(height: int, width: int) -> torch.Tensor:
+    """(H, W) bool, True inside the Garg crop; on 375x1242: rows 153:371, cols 44:1197."""
+    return _crop_mask_from_fractions(height, width, _GARG_CROP_FRACTIONS)
+
+
+def eigen_crop_mask(height: int, width: int) -> torch.Tensor:
+    """(H, W) bool, True inside the Eigen crop; on 375x1242: rows 124:342, cols 44:1197."""
+    return _crop_mask_from_fractions(height, width, _EIGEN_CROP_FRACTIONS)
+
+
+def crop_mask(name: str | None, height: int, width: int) -> torch.Tensor:
+    """(H, W) bool evaluation crop by name: "garg", "eigen", or None (every pixel)."""
+    if name is None:
+        return torch.ones(height, width, dtype=torch.bool)
+    if name == "garg":
+        return garg_crop_mask(height, width)
+    if name == "eigen":
+        return eigen_crop_mask(height, width)
+    raise ValueError(f"unknown crop {name!r}; choose one of {list(CROP_NAMES)}")
+
+
+def _per_image_values(values: float | torch.Tensor, batch: int, name: str, like: torch.Tensor) -> torch.Tensor:
+    """A scalar or (B,) camera parameter as a (B, 1, 1, 1) tensor that broadcasts over disparity maps."""
+    tensor = torch.as_tensor(values, dtype=like.dtype, device=like.device)
+    if tensor.numel() == 1:
+        tensor = tensor.reshape(1).expand(batch)
+    elif tensor.shape != (batch,):
+        raise ValueError(f"{name} must be a scalar or of shape ({batch},), got shape {tuple(tensor.shape)}")
+    return tensor.reshape(batch, 1, 1, 1)
+
+
+def disparity_to_depth_at_gt_resolution(
+    disparity: torch.Tensor,
+    gt_size: tuple[int, int],
+    focal_length_px: float | torch.Tensor,
+    baseline_m: float | torch.Tensor,
+) -> torch.Tensor:
+    """Protocol step 2: resize predicted disparity to the GT size (bilinear), then convert to depth.
+
+    Conversion is z = f * B / (d * W_gt), with f the focal length in pixels at the GT width.
+    For a batch whose GT images differ in size call this once per image (B = 1).
+
+    Args:
+        disparity: (B, 1, h, w) disparity as a fraction of image width, positive and finite.
+        gt_size: (H, W) of the ground-truth depth map.
+        focal_length_px: horizontal focal length in pixels at width W, a scalar or (B,) (per image).
+        baseline_m: stereo baseline in metres, a scalar or (B,).
+
+    Returns:
+        (B, 1, H, W) depth in metres.
+    """
+    # Kept here rather than in geometry/camera.py because the protocol's order (resize the disparity at the
+    # GT resolution, then convert with the GT-width focal length) is part of the evaluation, not the model.
+    if not isinstance(disparity, torch.Tensor) or disparity.ndim != 4 or disparity.shape[1] != 1:
+        shape = tuple(disparity.shape) if isinstance(disparity, torch.Tensor) else type(disparity).__name__
+        raise ValueError(f"disparity must be a tensor of shape (B, 1, h, w), got {shape}")
+    if len(gt_size) != 2 or min(int(gt_size[0]), int(gt_size[1])) <= 0:
+        raise ValueError(f"gt_size must be (H, W) with positive entries, got {tuple(gt_size)}")
+    if not torch.isfinite(disparity).all() or not (disparity > 0).all():
+        raise ValueError(
+            f"disparity must be positive and finite, got min {float(disparity.min()):g}, "
+            f"{int((~torch.isfinite(disparity)).sum())} non-finite values"
+        )
+    height, width = int(gt_size[0]), int(gt_size[1])
+    batch = disparity.shape[0]
+    disparity_gt = F.interpolate(disparity, size=(height, width), mode="bilinear", align_corners=False)
+    focal = _per_image_values(focal_length_px, batch, "focal_length_px", disparity_gt)
+    baseline = _per_image_values(baseline_m, batch, "baseline_m", disparity_gt)
+    return focal * baseline / (disparity_gt * width)
+
+
+def _as_image_list(depth: torch.Tensor | Sequence[torch.Tensor], name: str) -> list[torch.Tensor]:
+    """(B, 1, H, W), (B, H, W) or a list of (H, W) / (1, H, W) tensors as a list of (H, W) tensors."""
+    if isinstance(depth, torch.Tensor):
+        if depth.ndim == 4 and depth.shape[1] == 1:
+            return list(depth[:, 0])
+        if depth.ndim == 3:
+            return list(depth)
+        raise ValueError(f"{name} must have shape (B, 1, H, W) or (B, H, W), got {tuple(depth.shape)}")
+    if isinstance(depth, (list, tuple)):
+        images = []
+        for index, image in enumerate(depth):
+            if not isinstance(image, torch.Tensor):
+                raise TypeError(f"{name}[{index}] must be a torch tensor, got {type(image).__name__}")
+            if image.ndim == 3 and image.shape[0] == 1:
+                image = image[0]
+            if image.ndim != 2:
+                raise ValueError(f"{name}[{index}] must have shape (H, W) or (1, H, W), got {tuple(image.shape)}")
+            images.append(image)
+        return images
+    raise TypeError(f"{name} must be a tensor or a list of tensors, got {type(depth).__name__}")
+
+
+def _median(values: torch.Tensor) -> torch.Tensor:
+    # torch.median returns the lower middle element for even counts; the reference uses np.median (their mean).
+    ordered = values.sort().values
+    count = ordered.numel()
+    return 0.5 * (ordered[(count - 1) // 2] + ordered[count // 2])
+
+
+class DepthMetrics(Metric):
+    """KITTI Eigen-protocol depth metrics, averaged over images (REFERENCE.md section 1).
+
+    Per image: valid mask = gt > min_depth & gt < max_depth & crop (crop taken at the GT size); optional
+    median scaling pred *= median(gt) / median(pred) on the valid pixels; pred clamped to
+    [min_depth, max_depth]; then `compute_depth_errors`. The states are sums (and a concatenated list of
+    scale ratios), so they reduce across processes and merge with `merge_state`.
+
+    `compute()` returns 0-d float64 tensors: the seven means, `num_images` and `num_skipped` (images
+    evaluated / skipped for an empty valid mask), and with median scaling `ratio_median` and
+    `ratio_std` (population std of the ratios; monodepth2 prints std(ratios / median), i.e.
+    ratio_std / ratio_median).
+    """
+
+    is_differentiable = False
+    higher_is_better = None
+    full_state_update = False
+
+    def __init__(
+        self,
+        min_depth: float = 1e-3,
+        max_depth: float = 80.0,
+        crop: str | None = "garg",
+        median_scaling: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(**kwargs)
+        if not 0 < min_depth < max_depth:
+            raise ValueError(f"need 0 < min_depth < max_depth, got min_depth={min_depth}, max_depth={max_depth}")
+        if crop not in CROP_NAMES:
+            raise ValueError(f"unknown crop {crop!r}; choose one of {list(CROP_NAMES)}")
+        self.min_depth = float(min_depth)
+        self.max_depth = float(max_depth)
+        self.crop = crop
+        self.median_scaling = bool(median_scaling)
+        self.add_state(
+            "error_sums", default=torch.zeros(len(DEPTH_ERROR_NAMES), dtype=torch.float64), dist_reduce_fx="sum"
+        )
+        self.add_state("num_images", default=torch.tensor(0, dtype=torch.int64), dist_reduce_fx="sum")
+        self.add_state("num_skipped", default=torch.tensor(0, dtype=torch.int64), dist_reduce_fx="sum")
+        self.add_state("scale_ratios", default=[], dist_reduce_fx="cat")
+
+    def update(
+        self,
+        pred_depth: torch.Tensor | Sequence[torch.Tensor],
+        gt_depth: torch.Tensor | Sequence[torch.Tensor],
+    ) -> None:
+        """Add a batch of images.
+
+        Args:
+            pred_depth: (B, 1, h, w) or (B, h, w) predicted depth in metres, or a list of B (h, w) maps; each
+                is resized bilinearly (align_corners=False) to its GT size if it differs. For disparity
+                predictions use `disparity_to_depth_at_gt_resolution` first: the protocol resizes disparity,
+                not depth. Values <= 0 are clamped to min_depth like any other; non-finite values raise.
+            gt_depth: (B, 1, H, W) or (B, H, W) depth in metres with 0 = no measurement, or a list of B
+                (H, W) / (1, H, W) maps of different sizes (KITTI raw images differ in size).
+        """
+        preds = _as_image_list(pred_depth, "pred_depth")
+        gts = _as_image_list(gt_depth, "gt_depth")
+        if len(preds) != len(gts):
+            raise ValueError(f"pred_depth has {len(preds)} images but gt_depth has {len(gts)}")
+        for index, (pred, gt) in enumerate(zip(preds, gts)):
+            self._update_image(index, pred, gt)
+
+    def _update_image(self, index: int, pred: torch.Tensor, gt: torch.Tensor) -> None:
+        device = self.error_sums.device
+        pred = pred.detach().to(device=device, dtype=torch.float64)
+        gt = gt.detach().to(device=device, dtype=torch.float64)
+        if not torch.isfinite(pred).all():
+            raise ValueError(
+                f"pred_depth of image {index} in the batch has {int((~torch.isfinite(pred)).sum())} non-finite values"
+            )
+        height, width = gt.shape
+        if pred.shape != gt.shape:
+            pred = F.interpolate(pred[None, None], size=(height, width), mode="bilinear", align_corners=False)[0, 0]
+        # NaN GT fails both comparisons and so counts as "no measurement".
+        valid = (gt > self.min_depth) & (gt < self.max_depth) & crop_mask(self.crop, height, width).to(device)
+        if not valid.any():
+            self.num_skipped += 1
+            return
+        gt_valid, pred_valid = gt[valid], pred[valid]
+        if self.median_scaling:
+            pred_median = _median(pred_valid)
+            if not pred_median > 0:
+                raise ValueError(
+                    f"pred_depth of image {index} in the batch has median {float(pred_median):g} on the valid "
+                    "pixels; median scaling needs positive depths"
+                )
+            ratio = _median(gt_valid) / pred_median
+            pred_valid = pred_valid * ratio
+            # Stored in the metric's dtype because torchmetrics pads a rank without ratios with an empty tensor
+            # of that dtype when gathering; a float64 ratio on one rank would then mismatch the others.
+            self.scale_ratios.append(ratio.reshape(1).to(self.dtype))
+        pred_valid = pred_valid.clamp(self.min_depth, self.max_depth)
+        self.error_sums += _depth_error_tensors(gt_valid, pred_valid)
+        self.num_images += 1
+
+    def compute(self) -> dict[str, torch.Tensor]:
+        """Means over evaluated images; raises RuntimeError if no image had a valid pixel."""
+        if int(self.num_images) == 0:
+            raise RuntimeError(
+                f"DepthMetrics has no evaluated image ({int(self.num_skipped)} skipped for an empty valid mask)"
+            )
+        means = self.error_sums / self.num_images
+        result = {name: means[i] for i, name in enumerate(DEPTH_ERROR_NAMES)}
+        # Counts as float64 too, so that every value logs without Lightning's "needs to be floating" cast.
+        result["num_images"] = self.num_images.to(torch.float64)
+        result["num_skipped"] = self.num_skipped.to(torch.float64)
+        if self.median_scaling:
+            ratios = dim_zero_cat(self.scale_ratios).to(torch.float64)
+            result["ratio_median"] = _median(ratios)
+            result["ratio_std"] = ratios.std(correction=0)
+        return result
