@@ -15,6 +15,8 @@ import torch.nn.functional as F
 from torchmetrics import Metric
 from torchmetrics.utilities import dim_zero_cat
 
+from superdepth.geometry.camera import disparity_to_depth
+
 ArrayLike = Union[np.ndarray, torch.Tensor]
 
 DEPTH_ERROR_NAMES: tuple[str, ...] = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
@@ -148,8 +150,8 @@ def disparity_to_depth_at_gt_resolution(
     Returns:
         (B, 1, H, W) depth in metres.
     """
-    # Kept here rather than in geometry/camera.py because the protocol's order (resize the disparity at the
-    # GT resolution, then convert with the GT-width focal length) is part of the evaluation, not the model.
+    # The protocol's order (resize the disparity to the GT resolution, then convert with the GT-width focal
+    # length) is part of the evaluation, so it lives here; the conversion itself is geometry's.
     if not isinstance(disparity, torch.Tensor) or disparity.ndim != 4 or disparity.shape[1] != 1:
         shape = tuple(disparity.shape) if isinstance(disparity, torch.Tensor) else type(disparity).__name__
         raise ValueError(f"disparity must be a tensor of shape (B, 1, h, w), got {shape}")
@@ -165,7 +167,7 @@ def disparity_to_depth_at_gt_resolution(
     disparity_gt = F.interpolate(disparity, size=(height, width), mode="bilinear", align_corners=False)
     focal = _per_image_values(focal_length_px, batch, "focal_length_px", disparity_gt)
     baseline = _per_image_values(baseline_m, batch, "baseline_m", disparity_gt)
-    return focal * baseline / (disparity_gt * width)
+    return disparity_to_depth(disparity_gt, focal.reshape(batch), baseline.reshape(batch), width)
 
 
 def _as_image_list(depth: torch.Tensor | Sequence[torch.Tensor], name: str) -> list[torch.Tensor]:

@@ -1,0 +1,258 @@
+"""Learned and fixed spatial up-samplers behind one interface.
+
+Every up-sampler is built as ``Upsampler(in_channels, out_channels, scale_factor)`` and maps a feature
+map ``(B, in_channels, h, w)`` to ``(B, out_channels, h * s, w * s)`` with ``s = scale_factor`` (an
+integer >= 1). The four implementations are the ones the SuperDepth paper compares:
+
+- :class:`ResizeConv`: nearest-neighbour up-sampling, then a 3x3 convolution (Odena et al. 2016); the
+  decoder up-sampler of Godard et al. 2017 and the baseline's disparity branch.
+- :class:`Deconv`: a transposed convolution whose kernel size is a multiple of its stride, so that every
+  output pixel receives the same number of kernel taps (no checkerboard from uneven overlap).
+- :class:`SubPixel`: ESPCN (Shi et al. 2016): 3x3 stride-1 convolutions + ReLU on the low-resolution
+  features, a last convolution to ``out_channels * s**2`` channels and ``PixelShuffle(s)``; the last
+  convolution is ICNR-initialised (Aitken et al. 2017) so it starts free of checkerboard.
+- :class:`Bilinear`: bilinear interpolation only, with a 1x1 convolution when the channel counts differ.
+
+Networks take an up-sampler *factory*: anything called as ``factory(in_channels, out_channels,
+scale_factor)`` that returns an :class:`Upsampler`. A class is such a factory, so is a
+``functools.partial`` of one (what Hydra's ``_partial_: true`` produces from ``conf/upsampler/*.yaml``),
+and so is a name from :data:`UPSAMPLERS` through :func:`upsampler_factory`.
+"""
+
+from __future__ import annotations
+
+import abc
+import functools
+import math
+from collections.abc import Callable, Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+UpsamplerFactory = Callable[[int, int, int], "Upsampler"]
+
+
+def _check_positive_int(name: str, value: object, minimum: int = 1) -> int:
+    # bool is an int subclass; True as a channel count is always a mistake.
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise TypeError(f"{name} must be an int, got {type(value).__name__} ({value!r})")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+    return value
+
+
+class Upsampler(nn.Module, abc.ABC):
+    """Base class: ``(B, in_channels, h, w) -> (B, out_channels, h * s, w * s)``.
+
+    Subclasses implement :meth:`_upsample`; :meth:`forward` validates the input shape first so that a
+    wrongly wired network fails with the expected and received shapes, not deep inside a convolution.
+    """
+
+    def __init__(self, in_channels: int, out_channels: int, scale_factor: int) -> None:
+        super().__init__()
+        self.in_channels = _check_positive_int("in_channels", in_channels)
+        self.out_channels = _check_positive_int("out_channels", out_channels)
+        self.scale_factor = _check_positive_int("scale_factor", scale_factor)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``x`` (B, in_channels, h, w) -> (B, out_channels, h * s, w * s)."""
+        if x.dim() != 4 or x.shape[1] != self.in_channels:
+            raise ValueError(
+                f"{type(self).__name__} expects x of shape (B, {self.in_channels}, h, w), "
+                f"got {tuple(x.shape)}"
+            )
+        return self._upsample(x)
+
+    @abc.abstractmethod
+    def _upsample(self, x: torch.Tensor) -> torch.Tensor:
+        """The actual mapping, on an input whose shape has been checked."""
+
+    def extra_repr(self) -> str:
+        return f"{self.in_channels}, {self.out_channels}, scale_factor={self.scale_factor}"
+
+
+class ResizeConv(Upsampler):
+    """Nearest-neighbour up-sampling by ``s``, then a ``kernel_size`` convolution (stride 1, zero padding).
+
+    At ``s = 1`` this is a plain convolution, i.e. exactly Godard et al.'s ``get_disp`` layer when it
+    produces one disparity channel.
+    """
+
+    def __init__(self, in_channels: int, out_channels: int, scale_factor: int, kernel_size: int = 3) -> None:
+        super().__init__(in_channels, out_channels, scale_factor)
+        kernel_size = _check_positive_int("kernel_size", kernel_size)
+        if kernel_size % 2 == 0:
+            raise ValueError(f"kernel_size must be odd so the output stays aligned, got {kernel_size}")
+        self.conv = nn.Conv2d(in_channels, out_channels, kernel_size, padding=kernel_size // 2)
+
+    def _upsample(self, x: torch.Tensor) -> torch.Tensor:
+        if self.scale_factor > 1:
+            x = F.interpolate(x, scale_factor=float(self.scale_factor), mode="nearest")
+        return self.conv(x)
+
+
+def deconv_geometry(scale_factor: int) -> tuple[int, int]:
+    """Kernel size and padding of :class:`Deconv` for stride ``scale_factor``: ``(kernel, padding)``.
+
+    The kernel is a multiple ``m * s`` of the stride, so every output pixel is covered by exactly ``m``
+    kernel taps per axis (Odena et al. 2016: uneven overlap is what draws the checkerboard). The output
+    size ``(h - 1) * s - 2 * p + k`` equals ``h * s`` iff ``p = (k - s) / 2``, an integer for ``m = 2``
+    when ``s`` is even (``s = 2``: kernel 4, padding 1) and for ``m = 3`` when ``s`` is odd (``s = 1``:
+    kernel 3, padding 1, an ordinary 3x3 convolution).
+    """
+    s = _check_positive_int("scale_factor", scale_factor)
+    multiple = 2 if s % 2 == 0 else 3
+    kernel = multiple * s
+    return kernel, (kernel - s) // 2
+
+
+class Deconv(Upsampler):
+    """Transposed convolution with stride ``s``, kernel and padding from :func:`deconv_geometry`."""
+
+    def __init__(self, in_channels: int, out_channels: int, scale_factor: int) -> None:
+        super().__init__(in_channels, out_channels, scale_factor)
+        kernel, padding = deconv_geometry(scale_factor)
+        self.deconv = nn.ConvTranspose2d(
+            in_channels, out_channels, kernel, stride=scale_factor, padding=padding
+        )
+
+    def _upsample(self, x: torch.Tensor) -> torch.Tensor:
+        return self.deconv(x)
+
+
+@torch.no_grad()
+def icnr_(weight: torch.Tensor, scale_factor: int, init: Callable[[torch.Tensor], object] | None = None) -> None:
+    """ICNR initialisation (Aitken et al. 2017) in place, for a conv followed by ``PixelShuffle(s)``.
+
+    ``weight`` (out * s**2, in, k, k). ``PixelShuffle`` sends channel ``c * s**2 + i * s + j`` to output
+    channel ``c`` at sub-pixel offset ``(i, j)``; giving the ``s**2`` channels of each ``c`` the same
+    kernel makes the shuffled output equal to nearest-neighbour up-sampling of one ordinary convolution,
+    which has no checkerboard.
+    """
+    s2 = scale_factor**2
+    if weight.dim() != 4 or weight.shape[0] % s2 != 0:
+        raise ValueError(
+            f"icnr_ expects weight of shape (out * {s2}, in, k, k) for scale_factor={scale_factor}, "
+            f"got {tuple(weight.shape)}"
+        )
+    base = torch.empty(
+        weight.shape[0] // s2, *weight.shape[1:], dtype=weight.dtype, device=weight.device
+    )
+    # Default: the same distribution nn.Conv2d uses, so ICNR changes only the sharing, not the scale.
+    (init or (lambda w: nn.init.kaiming_uniform_(w, a=math.sqrt(5))))(base)
+    weight.copy_(base.repeat_interleave(s2, dim=0))
+
+
+class SubPixel(Upsampler):
+    """ESPCN sub-pixel convolution branch (Shi et al. 2016), as SuperDepth uses it for disparities.
+
+    A stack of 3x3, stride-1 convolutions with ReLU at the *input* (low) resolution with
+    ``hidden_channels`` outputs (paper: 32, 32, 32, 16), a last 3x3 convolution to
+    ``out_channels * s**2`` channels, then ``PixelShuffle(s)``. With ``icnr=True`` the last convolution
+    is ICNR-initialised and its bias is shared by each group of ``s**2`` sub-pixel channels, so on a
+    constant input the initial output is constant away from the zero-padded border.
+    ``hidden_channels=()`` gives the single-layer sub-pixel convolution.
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        out_channels: int,
+        scale_factor: int,
+        hidden_channels: Sequence[int] = (32, 32, 32, 16),
+        icnr: bool = True,
+        kernel_size: int = 3,
+    ) -> None:
+        super().__init__(in_channels, out_channels, scale_factor)
+        # Hydra hands a ListConfig; keep plain ints so the module pickles and prints cleanly.
+        hidden = tuple(
+            _check_positive_int(f"hidden_channels[{i}]", c) for i, c in enumerate(list(hidden_channels))
+        )
+        kernel_size = _check_positive_int("kernel_size", kernel_size)
+        if kernel_size % 2 == 0:
+            raise ValueError(f"kernel_size must be odd so the output stays aligned, got {kernel_size}")
+        self.hidden_channels = hidden
+        self.icnr = bool(icnr)
+        layers: list[nn.Module] = []
+        channels = in_channels
+        for width in hidden:
+            layers += [nn.Conv2d(channels, width, kernel_size, padding=kernel_size // 2), nn.ReLU(inplace=True)]
+            channels = width
+        last = nn.Conv2d(channels, out_channels * scale_factor**2, kernel_size, padding=kernel_size // 2)
+        if self.icnr:
+            icnr_(last.weight, scale_factor)
+            with torch.no_grad():
+                last.bias.copy_(last.bias[:: scale_factor**2].repeat_interleave(scale_factor**2))
+        layers.append(last)
+        self.body = nn.Sequential(*layers)
+        self.shuffle = nn.PixelShuffle(scale_factor)
+
+    def _upsample(self, x: torch.Tensor) -> torch.Tensor:
+        return self.shuffle(self.body(x))
+
+
+class Bilinear(Upsampler):
+    """Bilinear interpolation (``align_corners=False``), plus a 1x1 convolution when channels differ.
+
+    Both are linear and commute exactly (a 1x1 convolution mixes channels per pixel; bilinear weights
+    mix pixels per channel and sum to one, so the bias passes through), so the convolution runs at
+    whichever resolution is cheaper: before interpolating when it reduces channels, after otherwise.
+    """
+
+    def __init__(self, in_channels: int, out_channels: int, scale_factor: int) -> None:
+        super().__init__(in_channels, out_channels, scale_factor)
+        self.project = nn.Conv2d(in_channels, out_channels, 1) if in_channels != out_channels else None
+
+    def _interpolate(self, x: torch.Tensor) -> torch.Tensor:
+        if self.scale_factor == 1:
+            return x
+        # An integer scale_factor gives exactly (h * s, w * s) and, unlike a size read from x.shape,
+        # stays a constant when the network is traced for export.
+        return F.interpolate(x, scale_factor=float(self.scale_factor), mode="bilinear", align_corners=False)
+
+    def _upsample(self, x: torch.Tensor) -> torch.Tensor:
+        if self.project is None:
+            return self._interpolate(x)
+        if self.out_channels < self.in_channels:
+            return self._interpolate(self.project(x))
+        return self.project(self._interpolate(x))
+
+
+UPSAMPLERS: dict[str, type[Upsampler]] = {
+    "resize_conv": ResizeConv,
+    "deconv": Deconv,
+    "subpixel": SubPixel,
+    "bilinear": Bilinear,
+}
+"""Up-sampler classes by the names of the Hydra ``upsampler`` group (``conf/upsampler/<name>.yaml``)."""
+
+
+def upsampler_factory(spec: str | UpsamplerFactory, **kwargs: object) -> UpsamplerFactory:
+    """Turn a name from :data:`UPSAMPLERS` or a factory into a factory ``(in, out, s) -> Upsampler``.
+
+    ``kwargs`` are bound as keyword arguments (e.g. ``hidden_channels`` for ``"subpixel"``); they are
+    only accepted together with a name, since a factory already carries its own arguments.
+    """
+    if isinstance(spec, str):
+        if spec not in UPSAMPLERS:
+            raise ValueError(f"unknown upsampler {spec!r}; expected one of {sorted(UPSAMPLERS)}")
+        cls = UPSAMPLERS[spec]
+        return functools.partial(cls, **kwargs) if kwargs else cls
+    if not callable(spec):
+        raise TypeError(
+            "upsampler must be a name from "
+            f"{sorted(UPSAMPLERS)} or a callable (in_channels, out_channels, scale_factor) -> Upsampler, "
+            f"got {type(spec).__name__}"
+        )
+    if kwargs:
+        raise TypeError(f"keyword arguments {sorted(kwargs)} can only be bound to an upsampler given by name")
+    return spec
+
+
+def build_upsampler(spec: str | UpsamplerFactory, in_channels: int, out_channels: int, scale_factor: int) -> Upsampler:
+    """Build one up-sampler from a name or factory, checking that the result honours the interface."""
+    module = upsampler_factory(spec)(in_channels, out_channels, scale_factor)
+    if not isinstance(module, nn.Module):
+        raise TypeError(f"upsampler factory {spec!r} returned {type(module).__name__}, expected an nn.Module")
+    return module
