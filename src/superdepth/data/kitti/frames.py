@@ -1,0 +1,330 @@
+"""The stereo-frame dataset shared by the KITTI raw and odometry layouts.
+
+A layout (``raw.RawLayout``, ``odometry.OdometryLayout``) says where files are; this module turns split entries
+into samples: target image, stereo partner, temporal context frames, intrinsics at the training resolution,
+baseline, ground-truth poses and depth where the layout has them. See ``superdepth.data.datamodule`` for the
+sample / batch keys.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import torch
+from PIL import Image
+from torch.utils.data import Dataset
+
+from superdepth.data.kitti.splits import MissingFilesError, SplitEntry, check_files_exist
+from superdepth.data.transforms import flip_with_swap, mirror_sample, resize_image
+
+__all__ = ["DirectoryCache", "FrameLayout", "StereoFrameDataset", "read_rgb_image"]
+
+log = logging.getLogger(__name__)
+
+IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg")
+EDGE_POLICIES = ("drop", "clamp")
+README_HINT = "See the README section 'Using KITTI' for the expected layout."
+
+
+def read_rgb_image(path: str | Path) -> Image.Image:
+    """Decode an RGB image (PNG or JPEG); a corrupt or unreadable file raises ``OSError`` naming it."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"image not found: {path}")
+    try:
+        with Image.open(path) as image:
+            return image.convert("RGB")
+    except Exception as error:  # PIL raises several types (OSError, SyntaxError, ValueError) for corrupt data
+        raise OSError(f"cannot decode image {path}: {error}") from error
+
+
+class DirectoryCache:
+    """Cached directory listings: existence checks and frame ranges without one ``stat`` per file."""
+
+    def __init__(self) -> None:
+        self._names: dict[Path, frozenset[str]] = {}
+        self._frame_ranges: dict[Path, tuple[int, int] | None] = {}
+
+    def names(self, directory: Path) -> frozenset[str]:
+        if directory not in self._names:
+            try:
+                self._names[directory] = frozenset(os.listdir(directory))
+            except (FileNotFoundError, NotADirectoryError):
+                self._names[directory] = frozenset()
+        return self._names[directory]
+
+    def exists(self, path: Path) -> bool:
+        return path.name in self.names(path.parent)
+
+    def image_path(self, directory: Path, stem: str) -> Path:
+        """The image ``stem.png`` / ``.jpg`` / ``.jpeg`` in ``directory`` (``.png`` if none exists)."""
+        names = self.names(directory)
+        for extension in IMAGE_EXTENSIONS:
+            if stem + extension in names:
+                return directory / (stem + extension)
+        return directory / (stem + ".png")
+
+    def frame_range(self, directory: Path) -> tuple[int, int] | None:
+        """Smallest and largest frame index of the images in ``directory``, or ``None`` if it has none."""
+        if directory not in self._frame_ranges:
+            frames = [
+                int(name.split(".")[0])
+                for name in self.names(directory)
+                if name.lower().endswith(IMAGE_EXTENSIONS) and name.split(".")[0].isdigit()
+            ]
+            self._frame_ranges[directory] = (min(frames), max(frames)) if frames else None
+        return self._frame_ranges[directory]
+
+
+class FrameLayout(Protocol):
+    """Where one KITTI layout keeps its files. ``folder`` is a split entry's folder (raw drive or sequence)."""
+
+    root: Path
+
+    def folder_path(self, folder: str) -> Path: ...
+
+    def image_dir(self, folder: str, camera: int) -> Path: ...
+
+    def image_stem(self, frame: int) -> str: ...
+
+    def calibration_files(self, folder: str) -> list[Path]: ...
+
+    def intrinsics(self, folder: str, camera: int) -> np.ndarray: ...
+
+    def baseline(self, folder: str) -> float: ...
+
+    def pose_files(self, folder: str, frame: int) -> list[Path]: ...
+
+    def has_poses(self, folder: str, cache: DirectoryCache) -> bool: ...
+
+    def camera_to_world(self, folder: str, camera: int, frame: int) -> np.ndarray: ...
+
+    def gt_files(self, folder: str, camera: int, frame: int, source: str) -> list[Path]: ...
+
+    def gt_depth(self, folder: str, camera: int, frame: int, source: str, vel_depth: bool = True) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class _Sample:
+    entry: SplitEntry
+    index: int  # position of the entry in the split file's entries, the row of an exported GT file
+    context_frames: tuple[int, ...]
+
+
+class StereoFrameDataset(Dataset):
+    """Stereo samples with optional temporal context, from split entries of a KITTI layout.
+
+    Args:
+        layout: where the files are.
+        entries: split entries (``read_split_file``).
+        height, width: training resolution, pixels; images are resized and intrinsics rescaled to it.
+        context_offsets: frame offsets of the temporal context, e.g. ``(-1, 1)``; ``()`` for none.
+        context_stereo: also load the stereo partner of every context frame (forced on when flipping with
+            context, since the flip swaps the two cameras).
+        edge_policy: context frames beyond a drive's first / last frame: ``"drop"`` the sample (the count is
+            logged) or ``"clamp"`` to the nearest existing frame (a zero-motion context).
+        gt: ground-truth depth: ``None``, ``"velodyne"``, ``"dense_png"`` or a path to an exported ``.npz``.
+        vel_depth: for ``gt="velodyne"``: velodyne x as depth (the standard export) or camera z (``False``).
+        poses: ground-truth poses ``pose`` / ``context_pose``: ``"auto"`` (if every folder has them), ``True``
+            (required) or ``False``.
+        flip_probability: probability of a flip-with-swap per sample (training augmentation).
+        validate: check every referenced file up front (one error listing all missing ones).
+    """
+
+    def __init__(
+        self,
+        layout: FrameLayout,
+        entries: Sequence[SplitEntry],
+        *,
+        height: int,
+        width: int,
+        context_offsets: Sequence[int] = (),
+        context_stereo: bool = False,
+        edge_policy: str = "drop",
+        gt: str | Path | None = None,
+        vel_depth: bool = True,
+        poses: bool | str = "auto",
+        flip_probability: float = 0.0,
+        validate: bool = True,
+    ):
+        if edge_policy not in EDGE_POLICIES:
+            raise ValueError(f"edge_policy must be one of {EDGE_POLICIES}, got {edge_policy!r}")
+        if not (isinstance(height, int) and isinstance(width, int)) or height <= 0 or width <= 0:
+            raise ValueError(f"height and width must be positive integers, got {height!r} x {width!r}")
+        if not 0.0 <= flip_probability <= 1.0:
+            raise ValueError(f"flip_probability must be in [0, 1], got {flip_probability}")
+        if flip_probability > 0 and gt is not None:
+            raise ValueError("flip_probability > 0 with gt: the flip swaps cameras, and ground truth is per camera")
+        if poses not in (True, False, "auto"):
+            raise ValueError(f"poses must be True, False or 'auto', got {poses!r}")
+        offsets = tuple(int(o) for o in context_offsets)
+        if 0 in offsets:
+            raise ValueError(f"context_offsets must not contain 0 (the target itself), got {offsets}")
+        self.layout = layout
+        self.height, self.width = height, width
+        self.context_offsets = offsets
+        self.context_stereo = bool(context_stereo or (flip_probability > 0 and offsets))
+        self.edge_policy = edge_policy
+        self.flip_probability = flip_probability
+        self.gt_source, self.gt_npz = self._parse_gt(gt)
+        self.vel_depth = bool(vel_depth)
+        self._cache = DirectoryCache()
+        self._gt_file = None  # opened lazily per worker process
+        self._gt_file_pid = None
+
+        entries = list(entries)
+        if not entries:
+            raise ValueError("entries is empty: a dataset needs at least one split entry")
+        self.samples, dropped = self._resolve_context(entries)
+        if dropped:
+            log.info(
+                "%s: dropped %d of %d samples whose context frames %s fall outside their drive",
+                entries[0].split_file,
+                dropped,
+                len(entries),
+                offsets,
+            )
+        if not self.samples:
+            raise ValueError(f"{entries[0].split_file}: no samples left after dropping those without context frames")
+        folders = sorted({s.entry.folder for s in self.samples})
+        if poses == "auto":
+            poses = all(layout.has_poses(folder, self._cache) for folder in folders)
+        self.with_poses = bool(poses)
+        if self.gt_npz is not None:
+            self._check_gt_npz(len(entries))
+        if validate:
+            self.validate()
+
+    @staticmethod
+    def _parse_gt(gt: str | Path | None) -> tuple[str | None, Path | None]:
+        if gt is None:
+            return None, None
+        if str(gt) in ("velodyne", "dense_png"):
+            return str(gt), None
+        path = Path(gt)
+        if path.suffix != ".npz":
+            raise ValueError(f"gt must be None, 'velodyne', 'dense_png' or a path to an .npz file, got {gt!r}")
+        return None, path
+
+    def _resolve_context(self, entries: list[SplitEntry]) -> tuple[list[_Sample], int]:
+        samples, dropped = [], 0
+        for index, entry in enumerate(entries):
+            frame_range = self._cache.frame_range(self.layout.image_dir(entry.folder, entry.camera))
+            if not self.context_offsets or frame_range is None:
+                # No listing: validation reports the missing folder / files.
+                samples.append(_Sample(entry, index, tuple(entry.frame + o for o in self.context_offsets)))
+                continue
+            first, last = frame_range
+            wanted = [entry.frame + o for o in self.context_offsets]
+            if self.edge_policy == "drop" and any(f < first or f > last for f in wanted):
+                dropped += 1
+                continue
+            samples.append(_Sample(entry, index, tuple(min(max(f, first), last) for f in wanted)))
+        return samples, dropped
+
+    def _image_path(self, folder: str, camera: int, frame: int) -> Path:
+        return self._cache.image_path(self.layout.image_dir(folder, camera), self.layout.image_stem(frame))
+
+    def _required_files(self, sample: _Sample) -> list[Path]:
+        entry = sample.entry
+        camera, partner = entry.camera, 5 - entry.camera
+        files = [self._image_path(entry.folder, camera, entry.frame), self._image_path(entry.folder, partner, entry.frame)]
+        for frame in sample.context_frames:
+            files.append(self._image_path(entry.folder, camera, frame))
+            if self.context_stereo:
+                files.append(self._image_path(entry.folder, partner, frame))
+        files += self.layout.calibration_files(entry.folder)
+        if self.with_poses:
+            for frame in (entry.frame,) + sample.context_frames:
+                files += self.layout.pose_files(entry.folder, frame)
+        if self.gt_source is not None:
+            files += self.layout.gt_files(entry.folder, camera, entry.frame, self.gt_source)
+        return files
+
+    def validate(self) -> None:
+        """Raise :class:`MissingFilesError` listing every missing file with its split-file line."""
+        by_entry = {s.entry: s for s in self.samples}
+        check_files_exist(
+            by_entry,
+            lambda entry: self._required_files(by_entry[entry]),
+            lambda entry: self.layout.folder_path(entry.folder),
+            hint=README_HINT,
+            exists=self._cache.exists,
+        )
+
+    def _check_gt_npz(self, num_entries: int) -> None:
+        from superdepth.data.kitti.export_gt import count_gt_npz  # late: export_gt imports raw, which imports this module
+
+        if not self.gt_npz.is_file():
+            raise MissingFilesError(f"ground-truth file not found: {self.gt_npz}", [])
+        count = count_gt_npz(self.gt_npz)
+        if count != num_entries:
+            raise ValueError(
+                f"{self.gt_npz} holds {count} depth maps but split {self.samples[0].entry.split_file} has "
+                f"{num_entries} lines; export it from the same split (superdepth-export-gt)"
+            )
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+    def _load_view(self, folder: str, camera: int, frame: int, K_raw: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        return resize_image(read_rgb_image(self._image_path(folder, camera, frame)), K_raw, self.width, self.height)
+
+    def _gt_depth(self, sample: _Sample) -> np.ndarray:
+        entry = sample.entry
+        if self.gt_npz is not None:
+            from superdepth.data.kitti.export_gt import read_gt_npz_item
+
+            if self._gt_file is None or self._gt_file_pid != os.getpid():
+                self._gt_file = np.load(self.gt_npz, allow_pickle=False)
+                self._gt_file_pid = os.getpid()
+            return read_gt_npz_item(self._gt_file, sample.index, self.gt_npz)
+        return self.layout.gt_depth(entry.folder, entry.camera, entry.frame, self.gt_source, vel_depth=self.vel_depth)
+
+    def __getitem__(self, index: int) -> dict[str, object]:
+        sample = self.samples[index]
+        entry = sample.entry
+        folder, camera, partner = entry.folder, entry.camera, 5 - entry.camera
+        K_raw = self.layout.intrinsics(folder, camera)
+        image, K = self._load_view(folder, camera, entry.frame, K_raw)
+        stereo, _ = self._load_view(folder, partner, entry.frame, K_raw)
+        out: dict[str, object] = {
+            "image": image,
+            "stereo": stereo,
+            "K": K,
+            "baseline": torch.tensor(self.layout.baseline(folder), dtype=torch.float32),
+        }
+        if sample.context_frames:
+            out["context"] = torch.stack([self._load_view(folder, camera, f, K_raw)[0] for f in sample.context_frames])
+            if self.context_stereo:
+                out["context_stereo"] = torch.stack(
+                    [self._load_view(folder, partner, f, K_raw)[0] for f in sample.context_frames]
+                )
+        if self.with_poses:
+            target_to_world = self.layout.camera_to_world(folder, camera, entry.frame)
+            out["pose"] = torch.from_numpy(target_to_world).float()
+            if sample.context_frames:
+                context_pose = [
+                    np.linalg.inv(self.layout.camera_to_world(folder, camera, f)) @ target_to_world
+                    for f in sample.context_frames
+                ]
+                out["context_pose"] = torch.from_numpy(np.stack(context_pose)).float()
+        if self.gt_source is not None or self.gt_npz is not None:
+            out["gt_depth"] = torch.from_numpy(np.ascontiguousarray(self._gt_depth(sample), dtype=np.float32))[None]
+        out["drive"] = folder
+        out["frame"] = torch.tensor(entry.frame, dtype=torch.int64)
+        out["camera"] = torch.tensor(camera, dtype=torch.int64)
+        out["mirrored"] = torch.tensor(False)
+        out["index"] = torch.tensor(sample.index, dtype=torch.int64)
+        if camera == 3:
+            # A right-camera target has its partner on the left; mirroring makes the sample canonical.
+            out = mirror_sample(out)
+        if self.flip_probability > 0 and torch.rand(()) < self.flip_probability:
+            out = flip_with_swap(out)
+        return out

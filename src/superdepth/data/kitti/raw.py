@@ -1,0 +1,208 @@
+"""The KITTI raw layout and its dataset: stereo pairs, temporal context, velodyne / dense ground truth.
+
+Layout (REFERENCE.md section 2)::
+
+    <root>/<date>/calib_cam_to_cam.txt, calib_velo_to_cam.txt, calib_imu_to_velo.txt
+    <root>/<date>/<date>_drive_NNNN_sync/image_02/data/%010d.png (or .jpg)   left colour
+                                         image_03/data/%010d.png (or .jpg)   right colour
+                                         velodyne_points/data/%010d.bin
+                                         oxts/data/%010d.txt                 (optional: ground-truth poses)
+                                         proj_depth/groundtruth/image_02/%010d.png (optional: dense GT)
+
+Depth-benchmark PNGs are also found where the KITTI depth benchmark puts them, under
+``<dense_gt_root>/{train,val}/<drive>/proj_depth/groundtruth/image_0c/``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from superdepth.data.kitti.calib import RawCalibration, read_calib_file, read_raw_calibration
+from superdepth.data.kitti.frames import README_HINT, DirectoryCache, StereoFrameDataset
+from superdepth.data.kitti.splits import read_split_file
+from superdepth.data.kitti.velodyne import read_depth_png, read_velodyne_points, velodyne_to_depth
+
+__all__ = ["KittiRawDataset", "RawLayout", "oxts_to_pose", "require_root"]
+
+EARTH_RADIUS = 6378137.0  # metres, WGS84, as in the KITTI devkit
+
+
+def require_root(root: str | Path, what: str) -> Path:
+    """``root`` as a Path, or a ``FileNotFoundError`` naming it and pointing to the README."""
+    root = Path(root).expanduser()
+    if not root.is_dir():
+        raise FileNotFoundError(f"{what} root not found: {root}. {README_HINT}")
+    return root
+
+
+def oxts_to_pose(packet: np.ndarray, mercator_scale: float) -> np.ndarray:
+    """``(4, 4)`` IMU-to-world pose of one OXTS packet (lat, lon, alt, roll, pitch, yaw, ...), KITTI devkit.
+
+    ``mercator_scale = cos(lat_0)`` of a reference latitude, so that x / y are metres near it.
+    """
+    lat, lon, alt, roll, pitch, yaw = packet[:6]
+    tx = mercator_scale * lon * np.pi * EARTH_RADIUS / 180.0
+    ty = mercator_scale * EARTH_RADIUS * np.log(np.tan((90.0 + lat) * np.pi / 360.0))
+    cx, sx, cy, sy, cz, sz = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    Rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    Ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    pose = np.eye(4)
+    pose[:3, :3] = Rz @ Ry @ Rx
+    pose[:3, 3] = (tx, ty, alt)
+    return pose
+
+
+def _read_oxts(path: Path) -> np.ndarray:
+    values = np.array(path.read_text().split(), dtype=np.float64)
+    if values.size < 6:
+        raise ValueError(f"{path}: an OXTS packet has at least 6 numbers (lat lon alt roll pitch yaw), got {values.size}")
+    return values
+
+
+class RawLayout:
+    """File locations of a KITTI raw root (the folder that holds the ``<date>`` folders)."""
+
+    def __init__(self, root: str | Path, dense_gt_root: str | Path | None = None):
+        self.root = require_root(root, "KITTI raw")
+        self.dense_gt_root = Path(dense_gt_root).expanduser() if dense_gt_root is not None else None
+        # Plain dicts rather than functools caches, so that the layout pickles into spawned loader workers.
+        self._calibrations: dict[str, RawCalibration] = {}
+        self._imu_to_cameras: dict[tuple[str, int], np.ndarray] = {}
+        self._mercator_scales: dict[str, float] = {}
+
+    def folder_path(self, folder: str) -> Path:
+        return self.root / folder
+
+    def image_dir(self, folder: str, camera: int) -> Path:
+        return self.root / folder / f"image_0{camera}" / "data"
+
+    def image_stem(self, frame: int) -> str:
+        return f"{frame:010d}"
+
+    def calibration_files(self, folder: str) -> list[Path]:
+        date = self.root / folder.split("/")[0]
+        return [date / "calib_cam_to_cam.txt", date / "calib_velo_to_cam.txt"]
+
+    def calibration(self, folder: str) -> RawCalibration:
+        """Calibration of the date a drive folder belongs to (cached)."""
+        date = folder.split("/")[0]
+        if date not in self._calibrations:
+            self._calibrations[date] = read_raw_calibration(self.root / date)
+        return self._calibrations[date]
+
+    def intrinsics(self, folder: str, camera: int) -> np.ndarray:
+        return self.calibration(folder).intrinsics(camera)
+
+    def baseline(self, folder: str) -> float:
+        return self.calibration(folder).baseline
+
+    # Poses from the OXTS (GPS / IMU) packets, as in the KITTI raw devkit.
+    def _oxts_path(self, folder: str, frame: int) -> Path:
+        return self.root / folder / "oxts" / "data" / f"{frame:010d}.txt"
+
+    def pose_files(self, folder: str, frame: int) -> list[Path]:
+        date = self.root / folder.split("/")[0]
+        return [self._oxts_path(folder, frame), date / "calib_imu_to_velo.txt"]
+
+    def has_poses(self, folder: str, cache: DirectoryCache) -> bool:
+        date = self.root / folder.split("/")[0]
+        return bool(cache.names(self.root / folder / "oxts" / "data")) and cache.exists(date / "calib_imu_to_velo.txt")
+
+    def _imu_to_camera(self, date: str, camera: int) -> np.ndarray:
+        if (date, camera) not in self._imu_to_cameras:
+            self._imu_to_cameras[date, camera] = self._read_imu_to_camera(date, camera)
+        return self._imu_to_cameras[date, camera]
+
+    def _read_imu_to_camera(self, date: str, camera: int) -> np.ndarray:
+        path = self.root / date / "calib_imu_to_velo.txt"
+        entries = read_calib_file(path)
+        imu_to_velo = np.eye(4)
+        imu_to_velo[:3, :3] = entries["R"].reshape(3, 3)
+        imu_to_velo[:3, 3] = entries["T"]
+        calib = self.calibration(date)
+        R_rect = np.eye(4)
+        R_rect[:3, :3] = calib.R_rect_00
+        # Rectified camera c = offset of camera c (K^-1 P_rect_0c[:, 3]) after rectified camera 0.
+        offset = np.eye(4)
+        offset[:3, 3] = np.linalg.solve(calib.P_rect[camera][:, :3], calib.P_rect[camera][:, 3])
+        return offset @ R_rect @ calib.velo_to_cam @ imu_to_velo
+
+    def _mercator_scale(self, folder: str) -> float:
+        # The devkit scales by cos(latitude) of the drive's first packet; every pose of a drive shares it.
+        if folder not in self._mercator_scales:
+            data = self.root / folder / "oxts" / "data"
+            first = min(p for p in data.iterdir() if p.suffix == ".txt")
+            self._mercator_scales[folder] = float(np.cos(_read_oxts(first)[0] * np.pi / 180.0))
+        return self._mercator_scales[folder]
+
+    def camera_to_world(self, folder: str, camera: int, frame: int) -> np.ndarray:
+        """``(4, 4)`` camera-``camera``-to-world pose at ``frame`` from the OXTS packet, metres."""
+        imu_to_world = oxts_to_pose(_read_oxts(self._oxts_path(folder, frame)), self._mercator_scale(folder))
+        return imu_to_world @ np.linalg.inv(self._imu_to_camera(folder.split("/")[0], camera))
+
+    # Ground-truth depth.
+    def _velodyne_path(self, folder: str, frame: int) -> Path:
+        return self.root / folder / "velodyne_points" / "data" / f"{frame:010d}.bin"
+
+    def _dense_png_path(self, folder: str, camera: int, frame: int) -> Path:
+        relative = Path("proj_depth") / "groundtruth" / f"image_0{camera}" / f"{frame:010d}.png"
+        candidates = [self.root / folder / relative]
+        if self.dense_gt_root is not None:
+            drive = folder.split("/")[-1]
+            candidates = [self.dense_gt_root / part / drive / relative for part in ("train", "val", "")] + candidates
+        for candidate in candidates:
+            if candidate.is_file():
+                return candidate
+        return candidates[-1]
+
+    def gt_files(self, folder: str, camera: int, frame: int, source: str) -> list[Path]:
+        if source == "velodyne":
+            return [self._velodyne_path(folder, frame)]
+        return [self._dense_png_path(folder, camera, frame)]
+
+    def gt_depth(self, folder: str, camera: int, frame: int, source: str, vel_depth: bool = True) -> np.ndarray:
+        """``(H, W)`` float32 ground-truth depth at the raw resolution, metres, 0 = none."""
+        if source == "velodyne":
+            points = read_velodyne_points(self._velodyne_path(folder, frame))
+            return velodyne_to_depth(self.calibration(folder), points, camera=camera, vel_depth=vel_depth)
+        if source == "dense_png":
+            return read_depth_png(self._dense_png_path(folder, camera, frame))
+        raise ValueError(f"source must be 'velodyne' or 'dense_png', got {source!r}")
+
+
+class KittiRawDataset(StereoFrameDataset):
+    """A KITTI raw split as stereo samples (keys: see ``superdepth.data.datamodule``).
+
+    Args:
+        root: the raw root holding the ``<date>`` folders.
+        split_file: a split in the common ``<date>/<drive>_sync <frame> <l|r>`` format.
+        height, width: training resolution, pixels.
+        dense_gt_root: optional KITTI depth-benchmark root for ``gt="dense_png"``.
+        **kwargs: ``context_offsets``, ``context_stereo``, ``edge_policy``, ``gt``, ``poses``,
+            ``flip_probability``, ``validate`` of :class:`~superdepth.data.kitti.frames.StereoFrameDataset`.
+    """
+
+    def __init__(
+        self,
+        root: str | Path,
+        split_file: str | Path,
+        *,
+        height: int,
+        width: int,
+        dense_gt_root: str | Path | None = None,
+        context_offsets: Sequence[int] = (),
+        **kwargs,
+    ):
+        layout = RawLayout(root, dense_gt_root=dense_gt_root)
+        super().__init__(
+            layout,
+            read_split_file(split_file, layout="raw"),
+            height=height,
+            width=width,
+            context_offsets=context_offsets,
+            **kwargs,
+        )
