@@ -13,11 +13,13 @@ ARGS   ?=
 HAS_CUDA := $(shell nvidia-smi -L >/dev/null 2>&1 && echo yes || echo no)
 TORCH_CPU := torch==2.13.0
 
-.PHONY: install test train clean-venv help
+.PHONY: install test train bench clean-venv help
 
 help:
 	@echo "make test     install (once) and run the test suite"
-	@echo "make train    install (once) and run the main job on the embedded synthetic world"
+	@echo "make train    install (once) and run the main job (experiment=quick) on the embedded synthetic world"
+	@echo "              ARGS=\"...\" passes Hydra overrides, e.g. ARGS=\"experiment=paper_sp data=kitti_eigen data.root=/data/kitti\""
+	@echo "make bench    throughput and memory per up-sampler / resolution / precision (results/bench.md)"
 	@echo "make install  create $(VENV) and install superdepth editable with its dev extra"
 
 $(STAMP): pyproject.toml
@@ -35,8 +37,11 @@ test: $(STAMP)
 	$(PY) -m pytest $(ARGS)
 
 train: $(STAMP)
-	@echo "superdepth: training (superdepth-train, the 'quick' experiment on the synthetic world) arrives with the Training issue."
-	@echo "Until then: '$(PY) -m superdepth.data.synthetic.cli --help' renders the embedded world."
+	$(PY) -m superdepth.train experiment=quick $(ARGS)
+
+# Training / inference throughput per up-sampler, resolution, precision, memory format -> results/bench.{json,md}
+bench: $(STAMP)
+	$(PY) -m superdepth.bench $(ARGS)
 
 clean-venv:
 	rm -rf $(VENV)

@@ -139,8 +139,13 @@ def test_disparity_is_resized_before_conversion():
 def test_disparity_bad_inputs_raise():
     with pytest.raises(ValueError, match=r"\(B, 1, h, w\)"):
         disparity_to_depth_at_gt_resolution(torch.ones(1, 4, 8), (4, 8), 1.0, 1.0)
-    with pytest.raises(ValueError, match="positive and finite"):
-        disparity_to_depth_at_gt_resolution(torch.zeros(1, 1, 4, 8), (4, 8), 1.0, 1.0)
+    with pytest.raises(ValueError, match="non-negative and finite"):
+        disparity_to_depth_at_gt_resolution(torch.full((1, 1, 4, 8), -0.1), (4, 8), 1.0, 1.0)
+    with pytest.raises(ValueError, match="non-negative and finite"):
+        disparity_to_depth_at_gt_resolution(torch.full((1, 1, 4, 8), float("nan")), (4, 8), 1.0, 1.0)
+    # Zero disparity (sky) is infinitely far: a large finite depth, which DepthMetrics caps at max_depth.
+    far = disparity_to_depth_at_gt_resolution(torch.zeros(1, 1, 4, 8), (4, 8), 1.0, 1.0)
+    assert torch.isfinite(far).all() and (far > 1e4).all()
     with pytest.raises(ValueError, match=r"focal_length_px must be a scalar or of shape \(2,\)"):
         disparity_to_depth_at_gt_resolution(torch.ones(2, 1, 4, 8), (4, 8), torch.ones(3), 1.0)
 

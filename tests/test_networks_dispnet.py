@@ -166,3 +166,21 @@ def test_traced_onnx_export_matches_eager(upsampler: str, tmp_path: Path) -> Non
     assert len(outputs) == 4
     for got, want in zip(outputs, expected):
         torch.testing.assert_close(torch.from_numpy(got), want, atol=1e-5, rtol=1e-4)
+
+
+def test_initial_disparity_shifts_the_branch_logit():
+    from superdepth.networks.dispnet import DisparityBranch
+
+    class Zeros(torch.nn.Module):
+        def forward(self, x):
+            return torch.zeros_like(x[:, :1])
+
+    features = torch.randn(2, 4, 3, 5)
+    assert torch.allclose(DisparityBranch(Zeros(), 0.3)(features), torch.full((2, 1, 3, 5), 0.15))
+    assert torch.allclose(DisparityBranch(Zeros(), 0.3, initial_disparity=0.02)(features), torch.full((2, 1, 3, 5), 0.02))
+    with pytest.raises(ValueError, match="initial_disparity"):
+        DisparityBranch(Zeros(), 0.3, initial_disparity=0.3)
+    net = DispNet(disp_upsampler="subpixel", width_multiplier=0.25, initial_disparity=0.02)
+    with torch.no_grad():
+        finest = net(torch.rand(1, 3, 64, 128))[0]
+    assert 0.005 < float(finest.mean()) < 0.06

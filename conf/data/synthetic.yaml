@@ -11,6 +11,8 @@ world:
   height: 192
   seed: 0
   progress: true
+  # Render processes; the output is byte-identical for any count.
+  workers: 2
   odometry: false
 world_root: ${oc.env:SUPERDEPTH_CACHE,${oc.env:HOME,.}/.cache/superdepth}/synthetic_v1/${.world.width}x${.world.height}_${.world.drives}x${.world.frames}_seed${.world.seed}_odometry-${.world.odometry}
 root: ${.world_root}/raw

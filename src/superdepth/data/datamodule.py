@@ -52,6 +52,7 @@ from torch.utils.data._utils.collate import default_collate
 from superdepth.data.kitti.frames import README_HINT, StereoFrameDataset
 from superdepth.data.kitti.odometry import KittiOdometryDataset
 from superdepth.data.kitti.raw import KittiRawDataset, require_root
+from superdepth.data.sampling import EpochSampler
 from superdepth.data.transforms import ColourAugmentation
 
 __all__ = ["KittiDataModule", "collate_samples", "seed_worker"]
@@ -199,6 +200,7 @@ class KittiDataModule(LightningDataModule):
         self.seed = int(seed)
         self.validate = bool(validate)
         self.datasets: dict[str, Dataset] = {}
+        self._resume_batches = 0
 
     # Preparation and datasets.
     def prepare_data(self) -> None:
@@ -281,11 +283,21 @@ class KittiDataModule(LightningDataModule):
             self.setup({"train": "fit", "val": "validate"}.get(stage, stage))
         if stage not in self.datasets:
             raise RuntimeError(f"no {stage} data configured (set data.{stage}_split or data.{stage}_sequences)")
+        dataset = self.datasets[stage]
+        batch_size = self.batch_size if stage == "train" else self.eval_batch_size
+        drop_last = stage == "train" and len(dataset) > self.batch_size
+        sampler = EpochSampler(len(dataset), shuffle=shuffle, seed=self.seed, pad=stage == "train")
+        if stage == "train" and self._resume_batches:
+            batches_per_epoch = len(sampler) // batch_size if drop_last else -(-len(sampler) // batch_size)
+            # A checkpoint at the end of an epoch resumes with the next one: nothing to skip.
+            if self._resume_batches < batches_per_epoch:
+                sampler.skip(self._resume_batches * batch_size)
+            self._resume_batches = 0
         return DataLoader(
-            self.datasets[stage],
-            batch_size=self.batch_size if stage == "train" else self.eval_batch_size,
-            shuffle=shuffle,
-            drop_last=stage == "train" and len(self.datasets[stage]) > self.batch_size,
+            dataset,
+            batch_size=batch_size,
+            sampler=sampler,
+            drop_last=drop_last,
             num_workers=self.num_workers,
             # Pinning without a CUDA device only warns; a CPU run ignores the setting.
             pin_memory=self.pin_memory and torch.cuda.is_available(),
@@ -294,6 +306,17 @@ class KittiDataModule(LightningDataModule):
             worker_init_fn=seed_worker,
             generator=self._generator(),
         )
+
+    # Resumption: the position in the epoch's data order travels in the checkpoint.
+    def state_dict(self) -> dict[str, Any]:
+        """Training batches processed in the current epoch (the sampler's order is a function of seed and epoch)."""
+        trainer = self.trainer
+        if trainer is None:
+            return {}
+        return {"train_batches_processed": int(trainer.fit_loop.epoch_loop.batch_progress.current.processed)}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self._resume_batches = int(state_dict.get("train_batches_processed", 0))
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", shuffle=True)

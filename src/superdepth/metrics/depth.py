@@ -142,7 +142,8 @@ def disparity_to_depth_at_gt_resolution(
     For a batch whose GT images differ in size call this once per image (B = 1).
 
     Args:
-        disparity: (B, 1, h, w) disparity as a fraction of image width, positive and finite.
+        disparity: (B, 1, h, w) disparity as a fraction of image width, non-negative and finite (0 = infinitely
+            far: a large finite depth, capped by the protocol's max_depth).
         gt_size: (H, W) of the ground-truth depth map.
         focal_length_px: horizontal focal length in pixels at width W, a scalar or (B,) (per image).
         baseline_m: stereo baseline in metres, a scalar or (B,).
@@ -157,9 +158,11 @@ def disparity_to_depth_at_gt_resolution(
         raise ValueError(f"disparity must be a tensor of shape (B, 1, h, w), got {shape}")
     if len(gt_size) != 2 or min(int(gt_size[0]), int(gt_size[1])) <= 0:
         raise ValueError(f"gt_size must be (H, W) with positive entries, got {tuple(gt_size)}")
-    if not torch.isfinite(disparity).all() or not (disparity > 0).all():
+    # Zero disparity is a valid prediction (sky, infinitely far): it converts to a large finite depth that
+    # the protocol's clamp to max_depth then caps. Negative or non-finite disparity is a bug upstream.
+    if not torch.isfinite(disparity).all() or (disparity < 0).any():
         raise ValueError(
-            f"disparity must be positive and finite, got min {float(disparity.min()):g}, "
+            f"disparity must be non-negative and finite, got min {float(disparity.min()):g}, "
             f"{int((~torch.isfinite(disparity)).sum())} non-finite values"
         )
     height, width = int(gt_size[0]), int(gt_size[1])

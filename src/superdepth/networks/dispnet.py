@@ -58,6 +58,8 @@ its skip's size rather than assumed to match.
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Sequence
 
 import torch
@@ -104,18 +106,29 @@ class DisparityBranch(nn.Module):
     """Decoder features ``(B, C, h, w)`` -> disparity ``(B, 1, h * s, w * s)`` in (0, max_disparity).
 
     Holds one up-sampler ``(C, 1, s)``; the bounded activation follows it (fraction of image width).
+    ``initial_disparity`` shifts the logit by a constant so that a freshly initialised branch (logits near
+    0) predicts about that disparity instead of ``max_disparity / 2``; ``None`` keeps Godard's plain sigmoid.
     """
 
-    def __init__(self, upsampler: nn.Module, max_disparity: float) -> None:
+    def __init__(self, upsampler: nn.Module, max_disparity: float, initial_disparity: float | None = None) -> None:
         super().__init__()
         self.upsampler = upsampler
         self.max_disparity = float(max_disparity)
+        if initial_disparity is None:
+            self.logit_offset = 0.0
+        else:
+            if not 0.0 < initial_disparity < max_disparity:
+                raise ValueError(
+                    f"initial_disparity must lie in (0, max_disparity={max_disparity}), got {initial_disparity}"
+                )
+            fraction = initial_disparity / max_disparity
+            self.logit_offset = math.log(fraction / (1.0 - fraction))
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
-        return self.max_disparity * torch.sigmoid(self.upsampler(features))
+        return self.max_disparity * torch.sigmoid(self.upsampler(features) + self.logit_offset)
 
     def extra_repr(self) -> str:
-        return f"max_disparity={self.max_disparity}"
+        return f"max_disparity={self.max_disparity}, logit_offset={self.logit_offset:.4g}"
 
 
 class DispNet(nn.Module):
@@ -150,6 +163,7 @@ class DispNet(nn.Module):
         stride_first: bool = True,
         input_mean: float = 0.45,
         input_std: float = 0.225,
+        initial_disparity: float | None = None,
     ) -> None:
         super().__init__()
         if disp_resolution not in DISP_RESOLUTIONS:
@@ -203,7 +217,7 @@ class DispNet(nn.Module):
             if stride in self.disp_strides:
                 scale_factor = stride if disp_resolution == "full" else 1
                 branch_upsampler = build_upsampler(disp_upsampler, channels, 1, scale_factor)
-                self.disp_branches.append(DisparityBranch(branch_upsampler, max_disparity))
+                self.disp_branches.append(DisparityBranch(branch_upsampler, max_disparity, initial_disparity))
             in_channels = channels
         self.disp_scale_factors = tuple(
             (s if disp_resolution == "full" else 1) for s in self.disp_strides

@@ -1,0 +1,60 @@
+# SuperDepthModule: DispNet (+ optional flip augmentation) and, in the pose stage, PoseNet.
+# Paper defaults (section 4 of the paper): Adam, lr 5e-4 halved every 40 epochs, lambda_1 = 0.1,
+# lambda_2 = 0.01, alpha = 0.85; alpha_2 = 0.05 for the multi-view loss.
+_target_: superdepth.system.SuperDepthModule
+stage: stereo
+flip_augmentation: false
+eval_post_process: false
+on_nonfinite: raise
+log_images_every_n_steps: 250
+channels_last: true
+
+depth_net:
+  _target_: superdepth.networks.dispnet.DispNet
+  # The disparity branches at the 4 pyramid scales: the `upsampler` group (the paper's swap).
+  disp_upsampler: ${upsampler}
+  # The decoder's feature up-sampling stays Godard's resize-convolution.
+  decoder_upsampler:
+    _target_: superdepth.networks.upsamplers.ResizeConv
+    _partial_: true
+    kernel_size: 3
+  disp_resolution: full
+  num_scales: 4
+  max_disparity: 0.3
+  # Initial disparity (fraction of width, ~16 m on KITTI) instead of sigmoid(0) * 0.3 = 0.15. The paper does
+  # not say how it initialises; with 0.15 (about 38 px at 256 wide, 5x the synthetic world's mean) every
+  # run measured here collapsed to zero disparity within 30 steps under bf16 (lr 1e-4 and 5e-4), and made no
+  # progress in 45 steps in fp32. null restores the plain sigmoid.
+  initial_disparity: 0.02
+  width_multiplier: 1.0
+
+stereo_loss:
+  _target_: superdepth.losses.objectives.StereoLoss
+  alpha: 0.85
+  smoothness_weight: 0.1
+  occlusion_weight: 0.01
+  num_scales: null
+  full_resolution: false
+  direction: right_to_left
+
+pose_net: null
+multiview_loss: null
+
+optimizer:
+  _target_: torch.optim.Adam
+  _partial_: true
+  lr: 5.0e-4
+  # Fused Adam: about 3.6x faster optimiser steps than foreach on this CPU (measured, 10 M params).
+  fused: true
+
+scheduler:
+  _target_: torch.optim.lr_scheduler.StepLR
+  _partial_: true
+  step_size: 40
+  gamma: 0.5
+
+metrics:
+  min_depth: 1.0e-3
+  max_depth: 80.0
+  crop: garg
+  median_scaling: false

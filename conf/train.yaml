@@ -1,0 +1,33 @@
+# Primary config of `python -m superdepth.train` (console script `superdepth-train`).
+# Groups: model, upsampler (disparity branches), resolution, data, trainer, experiment.
+# Without an experiment this is the embedded default: the sub-pixel model on the synthetic world on CPU.
+defaults:
+  - _self_
+  - model: superdepth
+  - upsampler: subpixel
+  - resolution: 256x96
+  - data: synthetic
+  - trainer: cpu
+  - experiment: null
+
+experiment_name: default
+seed: 42
+# Resume this run: null | last (checkpoints/last.ckpt of hydra.run.dir) | a path to a .ckpt
+ckpt_path: null
+# Start a new stage from another run's weights (FA fine-tune, pose stage); the optimiser starts fresh.
+init_from: null
+# Also write checkpoints/last.ckpt every N optimiser steps (null: at every validation; a crash always writes it).
+checkpoint_every_n_steps: null
+progress_bar: true
+# Also evaluate the best constant-depth predictor on the test split (recorded in metrics.json).
+report_baseline: true
+
+hydra:
+  run:
+    dir: runs/${experiment_name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: runs/multirun/${experiment_name}/${now:%Y-%m-%d_%H-%M-%S}
+    # One folder per point, numbered; its .hydra/overrides.yaml and metrics.json say which point it is.
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

@@ -1,0 +1,43 @@
+"""Callbacks of the training entry point."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import lightning.pytorch as pl
+
+__all__ = ["LastCheckpoint"]
+
+
+class LastCheckpoint(pl.Callback):
+    """Keep ``<dirpath>/last.ckpt`` at the state a run reached, whatever ended it, so ``ckpt_path=last`` resumes.
+
+    - ``max_steps`` reached mid-epoch: saved in ``on_train_batch_end`` of the last step, while the loops still
+      describe the running epoch (after ``fit`` returns they count that epoch as done, and a resume would
+      start the next epoch's data order at the wrong position).
+    - ``max_epochs`` reached: saved in ``on_train_end``, at the end of the last epoch.
+    - an exception or Ctrl-C: saved in ``on_exception``; the interrupted batch is redone on resume.
+
+    ``ModelCheckpoint(save_last=True)`` writes the same file at every validation; this closes the gaps.
+    Unlike Lightning's ``OnExceptionCheckpoint``, it does not make a later ``fit()`` resume implicitly.
+    """
+
+    def __init__(self, dirpath: str | Path) -> None:
+        self.path = Path(dirpath) / "last.ckpt"
+        self._saved_at_step: int | None = None
+
+    def _save(self, trainer: pl.Trainer) -> None:
+        if trainer.global_step > 0 and self._saved_at_step != trainer.global_step:
+            trainer.save_checkpoint(self.path, weights_only=False)
+            self._saved_at_step = trainer.global_step
+
+    def on_train_batch_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule, *args: Any) -> None:
+        if 0 < trainer.max_steps <= trainer.global_step:
+            self._save(trainer)
+
+    def on_train_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        self._save(trainer)
+
+    def on_exception(self, trainer: pl.Trainer, pl_module: pl.LightningModule, exception: BaseException) -> None:
+        self._save(trainer)

@@ -1,0 +1,114 @@
+"""Checkpoints are data: loading never runs code, and a checkpoint's saved config rebuilds its model.
+
+Every checkpoint written by ``superdepth.train`` carries, next to Lightning's own entries, a
+``"superdepth"`` entry with the resolved run configuration as plain containers. ``load_checkpoint``
+reads with ``torch.load(..., weights_only=True)``, which refuses any pickle that would construct
+arbitrary objects (and so could run code); ``load_module`` rebuilds the model from the saved config and
+loads the weights strictly.
+"""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+__all__ = [
+    "CONFIG_KEY",
+    "CheckpointError",
+    "attach_config",
+    "initialise_from_checkpoint",
+    "load_checkpoint",
+    "load_module",
+    "saved_config",
+]
+
+CONFIG_KEY = "superdepth"
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint file is missing, unsafe, or not a superdepth checkpoint."""
+
+
+def attach_config(module: Any, cfg: DictConfig) -> None:
+    """Give ``module`` the resolved run config, which its ``on_save_checkpoint`` stores in every checkpoint."""
+    module.run_config = OmegaConf.to_container(cfg, resolve=True)
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """Read a checkpoint as data only (``weights_only=True``); refuse anything else with a clear error."""
+    path = Path(path).expanduser()
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path}: no such file")
+    try:
+        checkpoint = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as err:
+        raise CheckpointError(
+            f"checkpoint {path}: refused. It contains objects that are not plain tensors and containers, so "
+            f"loading it could run code; superdepth only loads data checkpoints. ({str(err).splitlines()[0]})"
+        ) from None
+    except (RuntimeError, EOFError, OSError) as err:
+        raise CheckpointError(f"checkpoint {path}: unreadable ({err})") from err
+    if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
+        raise CheckpointError(f"checkpoint {path}: not a Lightning checkpoint (no 'state_dict' entry)")
+    return checkpoint
+
+
+def saved_config(checkpoint: dict[str, Any], path: str | Path = "<checkpoint>") -> DictConfig:
+    """The run configuration stored in a superdepth checkpoint."""
+    entry = checkpoint.get(CONFIG_KEY)
+    if not isinstance(entry, dict) or "config" not in entry:
+        raise CheckpointError(
+            f"checkpoint {path}: no '{CONFIG_KEY}' entry with the run config; it was not written by superdepth.train"
+        )
+    return OmegaConf.create(entry["config"])
+
+
+def load_module(path: str | Path, map_location: str | torch.device = "cpu") -> tuple[Any, DictConfig]:
+    """Rebuild the ``SuperDepthModule`` of a checkpoint from its saved config and load its weights.
+
+    Returns ``(module in eval mode, run config)``.
+    """
+    import hydra
+
+    checkpoint = load_checkpoint(path, map_location=map_location)
+    cfg = saved_config(checkpoint, path)
+    module = hydra.utils.instantiate(cfg.model)
+    missing, unexpected = module.load_state_dict(checkpoint["state_dict"], strict=False)
+    if missing or unexpected:
+        raise CheckpointError(
+            f"checkpoint {path}: weights do not match the model its config builds "
+            f"(missing {list(missing)[:5]}, unexpected {list(unexpected)[:5]})"
+        )
+    module.run_config = OmegaConf.to_container(cfg, resolve=True)
+    module.eval()
+    return module, cfg
+
+
+def initialise_from_checkpoint(module: torch.nn.Module, path: str | Path, required_prefix: str = "depth_net.") -> list[str]:
+    """Start a new stage from another run's weights (``init_from=``): not a resume, the optimiser starts fresh.
+
+    Every parameter of ``module`` that the checkpoint holds with the same shape is loaded; all of those under
+    ``required_prefix`` (the depth net) must be there, others (a pose net new in this stage) may be missing.
+    Returns the names of the loaded entries.
+    """
+    checkpoint = load_checkpoint(path)
+    saved = checkpoint["state_dict"]
+    own = module.state_dict()
+    required = [k for k in own if k.startswith(required_prefix)]
+    missing = [k for k in required if k not in saved]
+    mismatched = [k for k in own if k in saved and tuple(saved[k].shape) != tuple(own[k].shape)]
+    if missing or mismatched:
+        detail = [f"{len(missing)} missing (e.g. {missing[:3]})"] if missing else []
+        detail += [f"{len(mismatched)} with other shapes (e.g. {mismatched[:3]})"] if mismatched else []
+        raise CheckpointError(
+            f"init_from={path}: its weights do not fit this model's {required_prefix.rstrip('.')}: "
+            + "; ".join(detail)
+            + ". Was it trained with another upsampler or width_multiplier?"
+        )
+    loaded = [k for k in own if k in saved]
+    module.load_state_dict({k: saved[k] for k in loaded}, strict=False)
+    return loaded

@@ -1,0 +1,105 @@
+"""Where the Hydra configs live, and the checks every entry point runs before touching any data."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+__all__ = [
+    "CONF_DIR",
+    "check_resolution",
+    "check_train_config",
+    "config_summary",
+    "group_choices",
+    "quiet_known_warnings",
+]
+
+
+def _find_conf_dir() -> Path:
+    override = os.environ.get("SUPERDEPTH_CONF_DIR")
+    if override:
+        return Path(override).expanduser().resolve()
+    # src/superdepth/config.py -> repository root / conf (the design card's top-level conf/).
+    return Path(__file__).resolve().parents[2] / "conf"
+
+
+CONF_DIR = _find_conf_dir()
+
+MULTIPLE = 32
+
+
+def quiet_known_warnings() -> None:
+    """Silence the one known-harmless warning, and print Lightning's messages once.
+
+    Lightning 2.6 warns about torch.utils._pytree.LeafSpec under torch 2.13 on every run; nothing else is
+    filtered. Hydra configures the root logger, and Lightning adds its own console handler on top, so each
+    message would print twice: Lightning's handler goes, its records still reach Hydra's console and log file.
+    """
+    import logging
+    import warnings
+
+    warnings.filterwarnings("ignore", message=r".*LeafSpec.*", category=FutureWarning)
+    warnings.filterwarnings("ignore", message=r".*LeafSpec.*", category=DeprecationWarning)
+    for name in ("lightning", "lightning.pytorch", "lightning.fabric"):
+        logger = logging.getLogger(name)
+        for handler in list(logger.handlers):
+            if type(handler) is logging.StreamHandler:
+                logger.removeHandler(handler)
+        logger.propagate = True
+
+
+def check_resolution(width: Any, height: Any, where: str = "resolution") -> tuple[int, int]:
+    """Refuse a training resolution DispNet cannot take, naming the nearest valid one."""
+    try:
+        w, h = int(width), int(height)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{where}: width and height must be integers, got {width!r} x {height!r}") from err
+    bad = [name for name, v in (("width", w), ("height", h)) if v <= 0 or v % MULTIPLE]
+    if bad:
+        nearest = tuple(max(MULTIPLE, MULTIPLE * round(v / MULTIPLE)) for v in (w, h))
+        raise ValueError(
+            f"{where}: {w}x{h} is not a multiple of {MULTIPLE} in {' and '.join(bad)}; "
+            f"the nearest valid size is {nearest[0]}x{nearest[1]}"
+        )
+    return w, h
+
+
+def check_train_config(cfg: DictConfig) -> None:
+    """Checks that must fail before any data is read or rendered."""
+    check_resolution(cfg.resolution.width, cfg.resolution.height)
+    missing = [k for k in ("model", "data", "trainer") if k not in cfg or cfg[k] is None]
+    if missing:
+        raise ValueError(f"config: missing top-level key(s) {missing}; compose conf/train.yaml")
+
+
+def group_choices() -> dict[str, str]:
+    """The config-group choices of the current Hydra run (``{}`` outside Hydra)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    if not HydraConfig.initialized():
+        return {}
+    choices = HydraConfig.get().runtime.choices
+    return {k: str(v) for k, v in choices.items() if not k.startswith("hydra/") and v is not None}
+
+
+def config_summary(cfg: DictConfig) -> dict[str, Any]:
+    """The few values that identify a run, for ``metrics.json`` and the tables built from it."""
+    model = cfg.model
+    summary = {
+        "choices": group_choices(),
+        "experiment": cfg.get("experiment_name"),
+        "resolution": f"{cfg.resolution.width}x{cfg.resolution.height}",
+        "stage": model.get("stage"),
+        "flip_augmentation": bool(model.get("flip_augmentation", False)),
+        "seed": int(cfg.seed),
+        "lr": OmegaConf.select(cfg, "model.optimizer.lr"),
+        "batch_size": OmegaConf.select(cfg, "data.batch_size"),
+        "max_epochs": OmegaConf.select(cfg, "trainer.max_epochs"),
+        "max_steps": OmegaConf.select(cfg, "trainer.max_steps"),
+        "precision": str(OmegaConf.select(cfg, "trainer.precision")),
+        "devices": OmegaConf.select(cfg, "trainer.devices"),
+    }
+    return summary

@@ -1,0 +1,81 @@
+"""What a finished run prints and records: the metrics table, a constant-depth baseline, where things are."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping
+
+import torch
+
+__all__ = ["METRIC_KEYS", "constant_depth_baseline", "metrics_table_markdown", "print_run_summary"]
+
+METRIC_KEYS = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
+
+
+def _test_ground_truths(datamodule: Any) -> list[torch.Tensor]:
+    """Every ground-truth map of the test split, (H, W) each, read from the dataset (not the sharded loader)."""
+    if "test" not in datamodule.datasets:
+        datamodule.setup("test")
+    dataset = datamodule.datasets["test"]
+    return [dataset[i]["gt_depth"].reshape(dataset[i]["gt_depth"].shape[-2:]).float() for i in range(len(dataset))]
+
+
+def constant_depth_baseline(datamodule: Any, metrics_cfg: Mapping[str, Any]) -> dict[str, float]:
+    """Eigen metrics of the best constant-depth predictor on the test split, for comparison.
+
+    The constant is the median of all valid ground-truth depths of the split (under the same crop and
+    caps), which favours the baseline: it is told the split's depth statistics. Runs in one process over
+    the whole split (no metric sync), so call it on rank 0 only.
+    """
+    from superdepth.metrics.depth import DepthMetrics, crop_mask
+
+    min_depth = float(metrics_cfg.get("min_depth", 1e-3))
+    max_depth = float(metrics_cfg.get("max_depth", 80.0))
+    crop = metrics_cfg.get("crop", "garg")
+    gts = _test_ground_truths(datamodule)
+    valid_values = []
+    for gt in gts:
+        mask = (gt > min_depth) & (gt < max_depth)
+        if crop is not None:
+            mask &= crop_mask(crop, *gt.shape)
+        valid_values.append(gt[mask])
+    constant = float(torch.cat(valid_values).median())
+    metric = DepthMetrics(**dict(metrics_cfg), sync_on_compute=False)
+    for gt in gts:
+        metric.update(torch.full((1, 1, *gt.shape), constant), gt.reshape(1, 1, *gt.shape))
+    values = {k: float(v) for k, v in metric.compute().items()}
+    values["constant_depth_m"] = constant
+    return values
+
+
+def metrics_table_markdown(rows: Mapping[str, Mapping[str, float]]) -> str:
+    """A markdown table with one row per entry of ``rows`` and the Eigen metric columns."""
+    header = "| | " + " | ".join(METRIC_KEYS) + " |"
+    lines = [header, "|---|" + "---|" * len(METRIC_KEYS)]
+    for name, values in rows.items():
+        cells = [f"{values[k]:.3f}" if k in values else "-" for k in METRIC_KEYS]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def print_run_summary(result: Mapping[str, Any], run_dir: Path) -> None:
+    """One screen at the end of a run: metrics, where things were written, how to look at them."""
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    table = Table(title="Test metrics (Eigen protocol)")
+    table.add_column("")
+    for key in METRIC_KEYS:
+        table.add_column(key, justify="right")
+    rows = {"model": result.get("test") or {}}
+    if result.get("constant_depth_baseline"):
+        rows["constant depth"] = result["constant_depth_baseline"]
+    for name, values in rows.items():
+        table.add_row(name, *[f"{values[k]:.4f}" if k in values else "-" for k in METRIC_KEYS])
+    console.print(table)
+    console.print(f"run dir      {run_dir}")
+    console.print(f"checkpoint   {result.get('checkpoint')}")
+    console.print(f"metrics      {run_dir / 'metrics.json'}")
+    console.print(f"tensorboard  tensorboard --logdir {run_dir / 'tensorboard'}")
+    console.print(f"steps {result.get('global_step')}, wall time {result.get('wall_time_s')} s")

@@ -1,0 +1,264 @@
+"""SuperDepthModule: the LightningModule that holds the depth net, the pose net, the losses and the metrics.
+
+Stages (``stage``):
+
+- ``"stereo"``: the depth net alone, trained with ``StereoLoss`` (Eq. 3) on left/right pairs; the left image
+  is the target view, the right image the source (DESIGN.md conventions; a flip-with-swap in the data
+  pipeline makes the flipped right image the target).
+- ``"pose"``: the stereo loss jointly with ``MultiViewLoss`` (Eq. 8) over temporal context frames. Depth
+  for the view synthesis comes from the predicted disparity through the known focal length and baseline,
+  so the pose network learns metric translations (the paper's point about metrically accurate trajectories).
+
+Validation and test compute ``DepthMetrics`` (Eigen protocol) against the batch's ground truth, at metric
+scale (stereo-trained: no median scaling unless configured).
+
+Everything is configured through Hydra (``conf/model/*.yaml``); the module never reads global state. The
+resolved configuration of the run is stored in every checkpoint under ``"superdepth"`` as plain
+containers, so a checkpoint is data that ``torch.load(..., weights_only=True)`` reads and that rebuilds the
+same model (see :func:`superdepth.checkpoint.load_module`).
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any, Callable, Mapping
+
+import lightning.pytorch as pl
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from superdepth.geometry.camera import disparity_to_depth
+from superdepth.metrics.depth import DepthMetrics, disparity_to_depth_at_gt_resolution
+from superdepth.networks.flip import FlipAugmentation
+
+__all__ = ["SuperDepthModule", "NonFiniteLossError", "STAGES"]
+
+log = logging.getLogger(__name__)
+
+STAGES = ("stereo", "pose")
+NONFINITE_POLICIES = ("raise", "skip")
+
+
+class NonFiniteLossError(RuntimeError):
+    """A training loss became NaN or infinite; raised instead of stepping the optimiser with it."""
+
+
+class SuperDepthModule(pl.LightningModule):
+    """Depth net (+ pose net), losses and metrics for one training stage.
+
+    Args:
+        depth_net: maps an image (B, 3, H, W) in [0, 1] to a list of disparity maps, finest first, each
+            (B, 1, h_i, w_i) as a fraction of image width.
+        stereo_loss: ``StereoLoss``; called as ``stereo_loss(disparities, target, source)``.
+        optimizer: a factory ``params -> torch.optim.Optimizer`` (Hydra ``_partial_``).
+        scheduler: a factory ``optimizer -> LRScheduler`` stepped once per epoch, or ``None``.
+        pose_net: ``PoseNet`` for the pose stage (may be present but unused in the stereo stage).
+        multiview_loss: ``MultiViewLoss`` for the pose stage.
+        stage: ``"stereo"`` or ``"pose"``.
+        flip_augmentation: wrap ``depth_net`` in the differentiable flip-augmentation layer for training
+            and evaluation (the paper's FA fine-tune).
+        eval_post_process: at validation / test time only, fuse the image and its flip with the same
+            blend under ``torch.no_grad`` (Godard's post-processing baseline). Ignored when
+            ``flip_augmentation`` is on (the model already fuses).
+        metrics: keyword arguments of ``DepthMetrics`` (min_depth, max_depth, crop, median_scaling).
+        on_nonfinite: ``"raise"`` stops the run with a message naming the step and the loss terms;
+            ``"skip"`` drops the batch (no optimiser step). In DDP, ``"skip"`` is unsafe (ranks would
+            disagree on the step) and is refused.
+        log_images_every_n_steps: image panels to the logger every N global steps (0 = never).
+        channels_last: use the channels_last memory format for the networks and their inputs (faster
+            convolutions under bf16 on CPU and on tensor-core GPUs).
+    """
+
+    def __init__(
+        self,
+        depth_net: nn.Module,
+        stereo_loss: nn.Module,
+        optimizer: Callable[..., torch.optim.Optimizer],
+        scheduler: Callable[..., Any] | None = None,
+        pose_net: nn.Module | None = None,
+        multiview_loss: nn.Module | None = None,
+        stage: str = "stereo",
+        flip_augmentation: bool = False,
+        eval_post_process: bool = False,
+        metrics: Mapping[str, Any] | None = None,
+        on_nonfinite: str = "raise",
+        log_images_every_n_steps: int = 0,
+        channels_last: bool = False,
+    ) -> None:
+        super().__init__()
+        if stage not in STAGES:
+            raise ValueError(f"model.stage: unknown stage {stage!r}; choose one of {STAGES}")
+        if on_nonfinite not in NONFINITE_POLICIES:
+            raise ValueError(f"model.on_nonfinite: {on_nonfinite!r} is not one of {NONFINITE_POLICIES}")
+        if stage == "pose" and (pose_net is None or multiview_loss is None):
+            raise ValueError("model.stage=pose needs model.pose_net and model.multiview_loss to be configured")
+        self.depth_net = FlipAugmentation(depth_net, enabled=flip_augmentation)
+        self.pose_net = pose_net
+        self.stereo_loss = stereo_loss
+        self.multiview_loss = multiview_loss
+        self.stage = stage
+        self.eval_post_process = bool(eval_post_process)
+        self.optimizer_factory = optimizer
+        self.scheduler_factory = scheduler
+        self.on_nonfinite = on_nonfinite
+        self.log_images_every_n_steps = int(log_images_every_n_steps)
+        self.channels_last = bool(channels_last)
+        metric_kwargs = dict(metrics or {})
+        self.val_metrics = DepthMetrics(**metric_kwargs)
+        self.test_metrics = DepthMetrics(**metric_kwargs)
+        if self.channels_last:
+            self.depth_net.to(memory_format=torch.channels_last)
+            if self.pose_net is not None:
+                self.pose_net.to(memory_format=torch.channels_last)
+
+    # ------------------------------------------------------------------ forward
+    def _prepare(self, image: torch.Tensor) -> torch.Tensor:
+        return image.contiguous(memory_format=torch.channels_last) if self.channels_last else image
+
+    def forward(self, image: torch.Tensor) -> list[torch.Tensor]:
+        """Disparity pyramid (finest first) for ``image`` (B, 3, H, W) in [0, 1]."""
+        return self.depth_net(self._prepare(image))
+
+    def predict_disparity(self, image: torch.Tensor) -> torch.Tensor:
+        """Finest disparity (B, 1, H', W') as a fraction of width, with test-time post-processing if set."""
+        if self.eval_post_process and not self.depth_net.enabled:
+            return self.depth_net.post_process(self._prepare(image))[0]
+        return self(image)[0]
+
+    # ------------------------------------------------------------------ training
+    def training_step(self, batch: Mapping[str, Any], batch_idx: int) -> torch.Tensor | None:
+        image, source = batch["image"], batch["stereo"]
+        disparities = self(image)
+        loss, terms = self.stereo_loss(disparities, image, source)
+        terms = {f"stereo/{k}": v for k, v in terms.items()}
+        if self.stage == "pose":
+            pose_loss, pose_terms = self._pose_loss(batch, disparities[0])
+            loss = loss + pose_loss
+            terms.update({f"pose/{k}": v for k, v in pose_terms.items()})
+        if not torch.isfinite(loss):
+            return self._handle_nonfinite({"loss": loss.detach(), **terms})
+        batch_size = image.shape[0]
+        self.log_dict({f"train/{k}": v for k, v in terms.items()}, batch_size=batch_size, sync_dist=False)
+        self.log("train/loss", loss.detach(), prog_bar=True, batch_size=batch_size)
+        if (
+            self._trainer is not None
+            and self.log_images_every_n_steps
+            and self.global_step % self.log_images_every_n_steps == 0
+        ):
+            self._log_images(image, source, disparities[0])
+        return loss
+
+    def _pose_loss(self, batch: Mapping[str, Any], disparity: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        image, context, K = batch["image"], batch["context"], batch["K"]
+        height, width = image.shape[-2:]
+        if disparity.shape[-2:] != (height, width):
+            disparity = F.interpolate(disparity, size=(height, width), mode="bilinear", align_corners=False)
+        depth = disparity_to_depth(disparity, K[:, 0, 0], batch["baseline"], width)
+        b, n = context.shape[:2]
+        context_in = context
+        if self.channels_last:
+            context_in = context.reshape(b * n, *context.shape[2:]).contiguous(memory_format=torch.channels_last)
+            context_in = context_in.reshape(context.shape)
+        poses = self.pose_net(self._prepare(image), context_in)
+        return self.multiview_loss(image, context, depth, poses.transforms, K)
+
+    def _handle_nonfinite(self, terms: Mapping[str, torch.Tensor]) -> None:
+        listing = ", ".join(f"{k}={float(v):.4g}" for k, v in sorted(terms.items()))
+        message = f"non-finite training loss at global step {self.global_step} (epoch {self.current_epoch}): {listing}"
+        trainer = self._trainer  # None outside a Trainer (the property would raise)
+        if self.on_nonfinite == "skip" and (trainer is None or trainer.world_size == 1):
+            log.warning("skipping the batch (model.on_nonfinite=skip): %s", message)
+            if trainer is not None:
+                self.log("train/skipped_nonfinite", 1.0, reduce_fx="sum")
+            return None
+        raise NonFiniteLossError(
+            message + ". The optimiser was not stepped. Lower model.optimizer.lr, check the input data, or set "
+            "model.on_nonfinite=skip (single process only) to drop such batches."
+        )
+
+    def on_fit_start(self) -> None:
+        if self.on_nonfinite == "skip" and self.trainer.world_size > 1:
+            raise ValueError("model.on_nonfinite=skip cannot be used with more than one process; use 'raise'")
+
+    # ------------------------------------------------------------------ evaluation
+    def _update_metrics(self, metric: DepthMetrics, batch: Mapping[str, Any]) -> None:
+        disparity = self.predict_disparity(batch["image"]).float()
+        train_width = batch["image"].shape[-1]
+        # Intrinsics scale with width (fx' = fx W'/W), so the focal length at the GT width follows from the
+        # training-resolution K; the protocol resizes the disparity to the GT size, then converts.
+        focal_train = batch["K"][:, 0, 0].float()
+        baseline = batch["baseline"].float()
+        for i in range(disparity.shape[0]):
+            gt_height, gt_width = (int(v) for v in batch["gt_size"][i])
+            gt = batch["gt_depth"][i : i + 1, :, :gt_height, :gt_width]
+            depth = disparity_to_depth_at_gt_resolution(
+                disparity[i : i + 1],
+                (gt_height, gt_width),
+                focal_train[i] * gt_width / train_width,
+                baseline[i],
+            )
+            metric.update(depth, gt)
+
+    def validation_step(self, batch: Mapping[str, Any], batch_idx: int) -> None:
+        self._update_metrics(self.val_metrics, batch)
+
+    def on_validation_epoch_end(self) -> None:
+        values = self.val_metrics.compute()
+        self.log_dict({f"val/{k}": float(v) for k, v in values.items()}, sync_dist=False)
+        self.val_metrics.reset()
+
+    def test_step(self, batch: Mapping[str, Any], batch_idx: int) -> None:
+        self._update_metrics(self.test_metrics, batch)
+
+    def on_test_epoch_end(self) -> None:
+        values = self.test_metrics.compute()
+        self.log_dict({f"test/{k}": float(v) for k, v in values.items()}, sync_dist=False)
+        self.test_metrics.reset()
+
+    # ------------------------------------------------------------------ logging
+    def _log_images(self, image: torch.Tensor, source: torch.Tensor, disparity: torch.Tensor) -> None:
+        logger = self.logger
+        experiment = getattr(logger, "experiment", None)
+        if experiment is None or not hasattr(experiment, "add_image") or not self.trainer.is_global_zero:
+            return
+        from superdepth import viz
+
+        with torch.no_grad():
+            disparity0 = disparity[:1].detach().float()
+            if disparity0.shape[-2:] != image.shape[-2:]:
+                disparity0 = F.interpolate(disparity0, size=image.shape[-2:], mode="bilinear", align_corners=False)
+            target0, source0 = image[:1].float(), source[:1].float()
+            reconstruction = self.stereo_loss.reconstruct(disparity0, source0)
+            error = self.stereo_loss.error_map(disparity0, target0, source0)
+        panel = viz.stack_panel(
+            [
+                viz.image_to_uint8(target0[0]),
+                viz.colorize(disparity0[0, 0], cmap="magma"),
+                viz.image_to_uint8(reconstruction[0]),
+                viz.colorize(error[0, 0], cmap="viridis"),
+            ]
+        )
+        experiment.add_image("train/target_disparity_reconstruction_error", viz.panel_to_chw(panel), self.global_step)
+
+    # ------------------------------------------------------------------ optimisation
+    def configure_optimizers(self) -> Any:
+        params = [p for p in self.parameters() if p.requires_grad]
+        optimizer = self.optimizer_factory(params)
+        if self.scheduler_factory is None:
+            return optimizer
+        scheduler = self.scheduler_factory(optimizer)
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "epoch", "frequency": 1}}
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        from superdepth import __version__
+        from superdepth.checkpoint import CONFIG_KEY
+
+        checkpoint[CONFIG_KEY] = {"config": getattr(self, "run_config", None), "version": __version__}
+
+    def log_parameter_count(self) -> dict[str, int]:
+        """Trainable parameter counts per sub-network (for the run summary)."""
+        counts = {"depth_net": sum(p.numel() for p in self.depth_net.parameters())}
+        if self.pose_net is not None:
+            counts["pose_net"] = sum(p.numel() for p in self.pose_net.parameters())
+        return counts

@@ -1,0 +1,277 @@
+"""Training: the LightningModule per up-sampler and stage, the Hydra entry point, resume, multirun, DDP, errors.
+
+Everything runs on a tiny synthetic world (4 drives x 8 frames at 160x48, rendered once per module) at
+128x64, mostly with a slimmed DispNet (width_multiplier 0.25) so that whole fits take seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from hydra.errors import MissingConfigException
+
+from superdepth.checkpoint import load_checkpoint, load_module
+from superdepth.config import CONF_DIR
+from superdepth.system import NonFiniteLossError
+
+UPSAMPLERS = ("resize_conv", "deconv", "subpixel", "bilinear")
+
+# Steps called outside a Trainer log into nothing; Lightning says so on every call.
+pytestmark = pytest.mark.filterwarnings("ignore:You are trying to `self.log\\(\\)` but the `self.trainer`")
+
+
+def tiny_overrides(cache: Path, *extra: str, slim: bool = True) -> list[str]:
+    overrides = [
+        "resolution=128x64",
+        f"data.world_root={cache}/world",
+        "data.world.drives=4",
+        "data.world.frames=8",
+        "data.world.width=160",
+        "data.world.height=48",
+        "data.world.workers=1",
+        "data.world.progress=false",
+        "data.num_workers=0",
+        "data.batch_size=2",
+        "trainer.max_epochs=-1",
+        "trainer.check_val_every_n_epoch=1",
+        "trainer.log_every_n_steps=1",
+        "progress_bar=false",
+        "model.log_images_every_n_steps=2",
+    ]
+    if slim:
+        overrides.append("model.depth_net.width_multiplier=0.25")
+    return overrides + list(extra)
+
+
+def compose_train(overrides: list[str]):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("train", overrides=overrides)
+
+
+def no_augmentation() -> list[str]:
+    return ["data.augment.flip_probability=0", "data.augment.colour.probability=0"]
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("train")
+    from superdepth.data.synthetic import ensure_world
+
+    ensure_world(root / "world", drives=4, frames=8, width=160, height=48, progress=False)
+    return root
+
+
+def _datamodule_and_module(cfg):
+    import hydra
+
+    datamodule = hydra.utils.instantiate(cfg.data)
+    datamodule.prepare_data()
+    datamodule.setup("fit")
+    module = hydra.utils.instantiate(cfg.model)
+    return datamodule, module
+
+
+@pytest.mark.parametrize("upsampler", UPSAMPLERS)
+def test_one_training_step_per_upsampler(cache, upsampler):
+    cfg = compose_train(tiny_overrides(cache, f"upsampler={upsampler}", slim=False))
+    datamodule, module = _datamodule_and_module(cfg)
+    batch = next(iter(datamodule.train_dataloader()))
+    loss = module.training_step(batch, 0)
+    assert torch.isfinite(loss) and loss > 0
+    loss.backward()
+    grads = [p.grad for p in module.depth_net.parameters() if p.grad is not None]
+    assert grads and all(torch.isfinite(g).all() for g in grads)
+    branch_grads = [p.grad.abs().sum() for n, p in module.depth_net.named_parameters() if "disp" in n and p.grad is not None]
+    assert branch_grads and sum(branch_grads) > 0
+
+
+def test_one_training_step_of_the_pose_stage(cache):
+    cfg = compose_train(
+        tiny_overrides(cache, "experiment=paper_pose", "init_from=null")
+    )
+    datamodule, module = _datamodule_and_module(cfg)
+    batch = next(iter(datamodule.train_dataloader()))
+    assert batch["context"].shape[1] == 2
+    loss = module.training_step(batch, 0)
+    loss.backward()
+    pose_grads = [p.grad for p in module.pose_net.parameters() if p.grad is not None]
+    # The output layer starts at zero, so the gradient reaches it (and only through the multi-view loss).
+    assert pose_grads and sum(float(g.abs().sum()) for g in pose_grads) > 0
+
+
+def test_short_overfit_decreases_the_loss(cache):
+    cfg = compose_train(tiny_overrides(cache, "upsampler=subpixel", "model.optimizer.lr=5e-4", *no_augmentation()))
+    datamodule, module = _datamodule_and_module(cfg)
+    batch = next(iter(datamodule.train_dataloader()))
+    optimizer = module.configure_optimizers()["optimizer"]
+    losses = []
+    for step in range(60):
+        optimizer.zero_grad()
+        loss = module.training_step(batch, step)
+        loss.backward()
+        optimizer.step()
+        losses.append(float(loss.detach()))
+    assert min(losses[-5:]) < 0.7 * losses[0]
+
+
+def test_nonfinite_loss_stops_with_the_step_and_terms(cache):
+    cfg = compose_train(tiny_overrides(cache))
+    datamodule, module = _datamodule_and_module(cfg)
+    batch = next(iter(datamodule.train_dataloader()))
+    batch = dict(batch, image=batch["image"].clone())
+    batch["image"][0, 0, 0, 0] = float("nan")
+    with pytest.raises(NonFiniteLossError, match=r"global step 0 .*stereo/photometric="):
+        module.training_step(batch, 0)
+    module.on_nonfinite = "skip"
+    assert module.training_step(batch, 0) is None
+
+
+def _run(cache: Path, run_dir: Path, *overrides: str) -> dict:
+    from superdepth.train import run
+
+    cfg = compose_train(tiny_overrides(cache, *overrides))
+    return run(cfg, run_dir=run_dir)
+
+
+def test_fit_writes_checkpoints_metrics_and_a_loadable_checkpoint(cache, tmp_path):
+    result = _run(cache, tmp_path / "run", "trainer.max_steps=4")
+    run_dir = tmp_path / "run"
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert set(metrics["test"]) >= {"abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3"}
+    assert metrics["test"] == result["test"] and metrics["global_step"] == 4
+    assert metrics["constant_depth_baseline"]["abs_rel"] > 0
+    assert metrics["config"]["resolution"] == "128x64"
+    assert (run_dir / "checkpoints" / "last.ckpt").is_file()
+    assert any((run_dir / "tensorboard").iterdir())
+    # A checkpoint is data: weights_only loading works, and its saved config rebuilds the same model.
+    checkpoint = torch.load(run_dir / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)
+    module, cfg = load_module(run_dir / "checkpoints" / "last.ckpt")
+    assert cfg.resolution.width == 128
+    for name, tensor in module.state_dict().items():
+        torch.testing.assert_close(tensor, checkpoint["state_dict"][name], rtol=0, atol=0)
+    image = torch.rand(1, 3, 64, 128)
+    with torch.no_grad():
+        assert module(image)[0].shape == (1, 1, 64, 128)
+
+
+def test_tampered_checkpoint_is_refused_without_running_code(tmp_path):
+    marker = tmp_path / "ran"
+
+    class Payload:
+        def __reduce__(self):
+            return (Path.touch, (marker,))
+
+    path = tmp_path / "evil.ckpt"
+    torch.save({"state_dict": {}, "payload": Payload()}, path)
+    from superdepth.checkpoint import CheckpointError
+
+    with pytest.raises(CheckpointError, match="refused"):
+        load_checkpoint(path)
+    assert not marker.exists()
+
+
+def test_resume_from_last_continues_at_the_saved_step_with_identical_state(cache, tmp_path):
+    common = ("trainer.max_steps=6", "model.optimizer.lr=2e-4", "seed=3", *no_augmentation())
+    _run(cache, tmp_path / "straight", *common)
+    # 12 training samples at batch 2: 6 batches per epoch, so step 3 is mid-epoch.
+    interrupted = tmp_path / "resumed"
+    _run(cache, interrupted, "trainer.max_steps=3", *common[1:])
+    saved = load_checkpoint(interrupted / "checkpoints" / "last.ckpt")
+    assert saved["global_step"] == 3
+    _run(cache, interrupted, "ckpt_path=last", *common)
+    straight = load_checkpoint(tmp_path / "straight" / "checkpoints" / "last.ckpt")
+    resumed = load_checkpoint(interrupted / "checkpoints" / "last.ckpt")
+    assert resumed["global_step"] == straight["global_step"] == 6
+    # Same data order and same optimiser state: the resumed run ends with the same weights and Adam moments.
+    for name, tensor in straight["state_dict"].items():
+        torch.testing.assert_close(resumed["state_dict"][name], tensor, rtol=1e-5, atol=1e-6)
+    for a, b in zip(straight["optimizer_states"][0]["state"].values(), resumed["optimizer_states"][0]["state"].values()):
+        torch.testing.assert_close(a["exp_avg"], b["exp_avg"], rtol=1e-4, atol=1e-7)
+    assert straight["lr_schedulers"] == resumed["lr_schedulers"]
+
+
+def test_resume_without_a_checkpoint_names_the_missing_file(cache, tmp_path):
+    with pytest.raises(FileNotFoundError, match=r"ckpt_path=last: no .*last.ckpt"):
+        _run(cache, tmp_path / "empty", "ckpt_path=last")
+
+
+def _cli(cache: Path, *args: str, timeout: int = 300) -> subprocess.CompletedProcess:
+    env = dict(os.environ, SUPERDEPTH_CACHE=str(cache))
+    command = [sys.executable, "-m", "superdepth.train", *args, *tiny_overrides(cache)]
+    return subprocess.run(command, capture_output=True, text=True, env=env, timeout=timeout)
+
+
+def test_multirun_over_two_upsamplers_writes_two_run_dirs(cache, tmp_path):
+    result = _cli(cache, "-m", "upsampler=resize_conv,subpixel", "trainer.max_steps=2", f"hydra.sweep.dir={tmp_path}")
+    assert result.returncode == 0, result.stderr[-3000:]
+    metrics = sorted(tmp_path.glob("*/metrics.json"))
+    assert len(metrics) == 2
+    choices = {json.loads(m.read_text())["config"]["choices"]["upsampler"] for m in metrics}
+    assert choices == {"resize_conv", "subpixel"}
+
+
+def test_two_process_ddp_on_cpu_syncs_metrics(cache, tmp_path):
+    run_dir = tmp_path / "ddp"
+    result = _cli(
+        cache,
+        "trainer.devices=2",
+        "trainer.strategy=ddp",
+        "trainer.precision=32-true",
+        "trainer.max_steps=2",
+        "report_baseline=false",
+        f"hydra.run.dir={run_dir}",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    written = json.loads((run_dir / "metrics.json").read_text())
+    assert written["world_size"] == 2
+    ddp_metrics = written["test"]
+    # The checkpoint the DDP run tested, evaluated by one process over the whole test split.
+    import hydra
+    import lightning.pytorch as pl
+
+    module, cfg = load_module(written["checkpoint"])
+    datamodule = hydra.utils.instantiate(cfg.data)
+    trainer = pl.Trainer(accelerator="cpu", devices=1, logger=False, enable_progress_bar=False, precision="32-true")
+    single = trainer.test(module, datamodule=datamodule, verbose=False)[0]
+    assert single["test/num_images"] == ddp_metrics["num_images"]
+    for key in ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3"):
+        assert single[f"test/{key}"] == pytest.approx(ddp_metrics[key], rel=1e-5), key
+
+
+def test_unknown_upsampler_lists_the_choices(cache):
+    with pytest.raises(MissingConfigException) as error:
+        compose_train(tiny_overrides(cache, "upsampler=nearest_magic"))
+    message = str(error.value)
+    assert all(name in message for name in UPSAMPLERS)
+
+
+def test_unknown_resolution_lists_the_choices(cache):
+    with pytest.raises(MissingConfigException) as error:
+        compose_train(tiny_overrides(cache, "resolution=999x333"))
+    assert "1024x384" in str(error.value) and "128x64" in str(error.value)
+
+
+def test_resolution_not_multiple_of_32_is_refused_before_any_data_is_read(tmp_path):
+    from superdepth.train import run
+
+    cfg = compose_train(tiny_overrides(tmp_path, "resolution.width=100", "resolution.height=50"))
+    with pytest.raises(ValueError, match=r"100x50 is not a multiple of 32.*nearest valid size is 96x64"):
+        run(cfg, run_dir=tmp_path / "run")
+    assert not (tmp_path / "world").exists()
+
+
+def test_missing_kitti_root_names_the_path_and_the_readme_section(tmp_path):
+    from superdepth.train import run
+
+    missing = tmp_path / "no_kitti_here"
+    cfg = compose_train(["data=kitti_eigen", f"data.root={missing}", "progress_bar=false", "trainer.max_steps=1"])
+    with pytest.raises(Exception, match="Using KITTI") as error:
+        run(cfg, run_dir=tmp_path / "run")
+    assert str(missing) in str(error.value)
