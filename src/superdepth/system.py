@@ -155,12 +155,8 @@ class SuperDepthModule(pl.LightningModule):
         if disparity.shape[-2:] != (height, width):
             disparity = F.interpolate(disparity, size=(height, width), mode="bilinear", align_corners=False)
         depth = disparity_to_depth(disparity, K[:, 0, 0], batch["baseline"], width)
-        b, n = context.shape[:2]
-        context_in = context
-        if self.channels_last:
-            context_in = context.reshape(b * n, *context.shape[2:]).contiguous(memory_format=torch.channels_last)
-            context_in = context_in.reshape(context.shape)
-        poses = self.pose_net(self._prepare(image), context_in)
+        # PoseNet stacks the frames along channels itself, so the memory format of its inputs does not matter.
+        poses = self.pose_net(image, context)
         return self.multiview_loss(image, context, depth, poses.transforms, K)
 
     def _handle_nonfinite(self, terms: Mapping[str, torch.Tensor]) -> None:
@@ -255,10 +251,3 @@ class SuperDepthModule(pl.LightningModule):
         from superdepth.checkpoint import CONFIG_KEY
 
         checkpoint[CONFIG_KEY] = {"config": getattr(self, "run_config", None), "version": __version__}
-
-    def log_parameter_count(self) -> dict[str, int]:
-        """Trainable parameter counts per sub-network (for the run summary)."""
-        counts = {"depth_net": sum(p.numel() for p in self.depth_net.parameters())}
-        if self.pose_net is not None:
-            counts["pose_net"] = sum(p.numel() for p in self.pose_net.parameters())
-        return counts

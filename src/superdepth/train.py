@@ -41,11 +41,7 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
     """
     import lightning.pytorch as pl
     from hydra.core.hydra_config import HydraConfig
-    from lightning.pytorch.callbacks import (
-        LearningRateMonitor,
-        ModelCheckpoint,
-        RichProgressBar,
-    )
+    from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint, RichProgressBar
     from lightning.pytorch.loggers import TensorBoardLogger
 
     from superdepth.callbacks import LastCheckpoint
@@ -79,20 +75,17 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
         save_last=True,
         save_top_k=1,
         auto_insert_metric_name=False,
+        # One last.ckpt per run dir, also when resuming into it or when several callbacks write it.
+        enable_version_counter=False,
     )
     # last.ckpt at whatever state ends the run (max_steps mid-epoch, max_epochs, a crash, Ctrl-C).
     callbacks = [checkpoint, LastCheckpoint(ckpt_dir)]
     if cfg.get("checkpoint_every_n_steps"):
+        # Only last.ckpt, every N steps: what a hard kill (SIGKILL, out of memory) can cost is then N steps.
+        every = int(cfg.checkpoint_every_n_steps)
         callbacks.append(
             ModelCheckpoint(
-                dirpath=ckpt_dir,
-                filename="step-{step:06d}",
-                every_n_train_steps=int(cfg.checkpoint_every_n_steps),
-                save_top_k=1,
-                monitor="step",
-                mode="max",
-                save_last=True,
-                auto_insert_metric_name=False,
+                dirpath=ckpt_dir, filename="last", every_n_train_steps=every, save_top_k=1, enable_version_counter=False
             )
         )
     callbacks.append(LearningRateMonitor(logging_interval="epoch"))
