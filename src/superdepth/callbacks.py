@@ -19,7 +19,8 @@ class LastCheckpoint(pl.Callback):
     - ``max_epochs`` reached: saved in ``on_train_end``, at the end of the last epoch.
     - an exception or Ctrl-C: saved in ``on_exception``; the interrupted batch is redone on resume.
 
-    ``ModelCheckpoint(save_last=True)`` writes the same file at every validation; this closes the gaps.
+    - after every validation during fitting, so a hard kill loses at most what came since.
+
     Unlike Lightning's ``OnExceptionCheckpoint``, it does not make a later ``fit()`` resume implicitly.
     """
 
@@ -34,6 +35,10 @@ class LastCheckpoint(pl.Callback):
 
     def on_train_batch_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule, *args: Any) -> None:
         if 0 < trainer.max_steps <= trainer.global_step:
+            self._save(trainer)
+
+    def on_validation_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:
+        if trainer.training or (trainer.state.fn == "fit" and not trainer.sanity_checking):
             self._save(trainer)
 
     def on_train_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:

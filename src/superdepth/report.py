@@ -70,7 +70,7 @@ def print_run_summary(result: Mapping[str, Any], run_dir: Path) -> None:
         table.add_column(key, justify="right")
     rows = {"model": result.get("test") or {}}
     if result.get("constant_depth_baseline"):
-        rows["constant depth"] = result["constant_depth_baseline"]
+        rows["constant"] = result["constant_depth_baseline"]  # the best constant depth (metrics.json)
     for name, values in rows.items():
         table.add_row(name, *[f"{values[k]:.4f}" if k in values else "-" for k in METRIC_KEYS])
     console.print(table)

@@ -72,13 +72,12 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
         filename="best-{epoch:03d}-{step:06d}",
         monitor="val/abs_rel",
         mode="min",
-        save_last=True,
         save_top_k=1,
         auto_insert_metric_name=False,
-        # One last.ckpt per run dir, also when resuming into it or when several callbacks write it.
-        enable_version_counter=False,
     )
-    # last.ckpt at whatever state ends the run (max_steps mid-epoch, max_epochs, a crash, Ctrl-C).
+    # last.ckpt at every validation and at whatever state ends the run (max_steps mid-epoch, max_epochs, a
+    # crash, Ctrl-C). Not ModelCheckpoint(save_last=True): it also writes at the end of a max_steps stop,
+    # after the loops have counted the cut epoch as done, which would resume at the wrong data position.
     callbacks = [checkpoint, LastCheckpoint(ckpt_dir)]
     if cfg.get("checkpoint_every_n_steps"):
         # Only last.ckpt, every N steps: what a hard kill (SIGKILL, out of memory) can cost is then N steps.

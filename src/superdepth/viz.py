@@ -18,7 +18,8 @@ def _to_numpy_2d(x: torch.Tensor | np.ndarray, name: str) -> np.ndarray:
     if isinstance(x, torch.Tensor):
         x = x.detach().float().cpu().numpy()
     x = np.asarray(x, dtype=np.float64)
-    x = np.squeeze(x)
+    while x.ndim > 2 and x.shape[0] == 1:  # (1, 1, H, W) / (1, H, W) -> (H, W); a 1-pixel-high map stays 2-D
+        x = x[0]
     if x.ndim != 2:
         raise ValueError(f"{name}: expected a single-channel map of shape (H, W) (or (1, H, W)), got {x.shape}")
     return x
