@@ -1,0 +1,144 @@
+"""Export a trained depth network to ONNX and TorchScript: ``python -m superdepth.export checkpoint=PATH``.
+
+Console script ``superdepth-export``; configuration ``conf/export.yaml``. For each variant (``plain``: the
+network alone; ``flip``: inside the flip-augmentation wrapper, which runs the image and its mirror and blends
+them) and each format it writes ``<output_dir>/superdepth_<variant>.{onnx,pt}``. The exported graph maps an
+image ``(B, 3, H, W)`` in [0, 1] to the finest disparity ``(B, 1, H, W)`` as a fraction of image width, at the
+checkpoint's training resolution unless ``height`` / ``width`` are given (multiples of 32; the graph is traced
+at that size).
+
+Every file is checked before it is reported: the ONNX model under onnxruntime, the TorchScript module
+reloaded from disk, each on random images against the PyTorch model, to ``atol`` + ``rtol`` (default 1e-4 and
+1e-3). The measured errors go to ``<output_dir>/export.json``; a file outside tolerance is an error.
+The checkpoint is loaded as data only (``weights_only=True``): a checkpoint that would run code is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+import hydra
+import torch
+from omegaconf import DictConfig
+from torch import nn
+
+from superdepth.config import CONF_DIR, check_resolution, quiet_known_warnings
+
+__all__ = ["FinestDisparity", "export", "main"]
+
+log = logging.getLogger(__name__)
+
+VARIANTS = ("plain", "flip")
+FORMATS = ("onnx", "torchscript")
+
+
+class FinestDisparity(nn.Module):
+    """The exported graph: image (B, 3, H, W) in [0, 1] -> finest disparity (B, 1, H, W), fraction of width."""
+
+    def __init__(self, depth_net: nn.Module) -> None:
+        super().__init__()
+        self.depth_net = depth_net
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        return self.depth_net(image)[0]
+
+
+def _variant_module(module: Any, variant: str) -> nn.Module:
+    from superdepth.networks.flip import FlipAugmentation
+
+    dispnet = module.depth_net.depth_net  # SuperDepthModule always wraps DispNet in FlipAugmentation
+    net = dispnet if variant == "plain" else FlipAugmentation(dispnet, enabled=True)
+    return FinestDisparity(net).eval()
+
+
+def _max_errors(got: torch.Tensor, want: torch.Tensor) -> dict[str, float]:
+    diff = (got.float() - want.float()).abs()
+    return {"max_abs": float(diff.max()), "max_rel": float((diff / want.abs().clamp_min(1e-6)).max())}
+
+
+def _check(name: str, got: torch.Tensor, want: torch.Tensor, atol: float, rtol: float) -> dict[str, float]:
+    errors = _max_errors(got, want)
+    if not torch.allclose(got.float(), want.float(), atol=atol, rtol=rtol):
+        raise RuntimeError(
+            f"{name}: exported output differs from PyTorch beyond atol={atol}, rtol={rtol} "
+            f"(max abs {errors['max_abs']:.3g}, max rel {errors['max_rel']:.3g})"
+        )
+    return errors
+
+
+def export(cfg: DictConfig) -> dict[str, Any]:
+    """Export every configured variant and format; returns what is written to ``export.json``."""
+    from superdepth.checkpoint import load_module
+
+    unknown = [v for v in cfg.variants if v not in VARIANTS] + [f for f in cfg.formats if f not in FORMATS]
+    if unknown:
+        raise ValueError(f"export: unknown variant or format {unknown}; variants {VARIANTS}, formats {FORMATS}")
+    module, run_cfg = load_module(cfg.checkpoint)
+    height = int(cfg.height if cfg.height is not None else run_cfg.resolution.height)
+    width = int(cfg.width if cfg.width is not None else run_cfg.resolution.width)
+    check_resolution(width, height, where="export height/width")
+    output_dir = Path(cfg.output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    generator = torch.Generator().manual_seed(0)
+    example = torch.rand(1, 3, height, width, generator=generator)
+    probes = torch.rand(int(cfg.check_batches), 3, height, width, generator=generator)
+    report: dict[str, Any] = {"checkpoint": str(cfg.checkpoint), "height": height, "width": width,
+                              "atol": float(cfg.atol), "rtol": float(cfg.rtol), "files": {}}
+    with warnings.catch_warnings():
+        # Tracing fixes the input size; the shape checks it warns about are constant for that size.
+        warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)
+        _export_variants(cfg, module, example, probes, output_dir, report)
+    (output_dir / "export.json").write_text(json.dumps(report, indent=2) + "\n")
+    return report
+
+
+def _export_variants(cfg: DictConfig, module: Any, example: torch.Tensor, probes: torch.Tensor,
+                     output_dir: Path, report: dict[str, Any]) -> None:
+    atol, rtol = report["atol"], report["rtol"]
+    for variant in cfg.variants:
+        net = _variant_module(module, variant)
+        with torch.no_grad():
+            expected = net(probes)
+        if "onnx" in cfg.formats:
+            import onnxruntime
+
+            path = output_dir / f"superdepth_{variant}.onnx"
+            # The legacy (TorchScript-based) exporter: the dynamo exporter needs onnxscript, not a dependency.
+            torch.onnx.export(net, (example,), str(path), dynamo=False, opset_version=int(cfg.opset),
+                              input_names=["image"], output_names=["disparity"],
+                              dynamic_axes={"image": {0: "batch"}, "disparity": {0: "batch"}})
+            session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+            got = torch.from_numpy(session.run(None, {"image": probes.numpy()})[0])
+            report["files"][str(path)] = _check(str(path), got, expected, atol, rtol)
+        if "torchscript" in cfg.formats:
+            path = output_dir / f"superdepth_{variant}.pt"
+            with torch.no_grad():
+                traced = torch.jit.trace(net, (example,), check_trace=False)
+            traced.save(str(path))
+            with torch.no_grad():
+                got = torch.jit.load(str(path), map_location="cpu")(probes)
+            report["files"][str(path)] = _check(str(path), got, expected, atol, rtol)
+        log.info("exported %s variant", variant)
+
+
+@hydra.main(config_path=str(CONF_DIR), config_name="export", version_base="1.3")
+def _hydra_main(cfg: DictConfig) -> None:
+    quiet_known_warnings()
+    report = export(cfg)
+    for path, errors in report["files"].items():
+        print(f"{path}: max abs error {errors['max_abs']:.2e} (tolerance atol {report['atol']}, rtol {report['rtol']})")
+
+
+def main() -> None:
+    """Console script ``superdepth-export``."""
+    _hydra_main()
+
+
+if __name__ == "__main__":
+    main()
+    sys.exit(0)

@@ -1,0 +1,109 @@
+"""Export: ONNX (checked under onnxruntime) and TorchScript, plain and flip-augmented, from a real checkpoint."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from superdepth.checkpoint import CheckpointError, load_module
+from superdepth.config import CONF_DIR
+from superdepth.networks.flip import blend_flipped
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory) -> Path:
+    """A one-step training run of a slim model on a tiny world: a real superdepth checkpoint."""
+    from superdepth.train import run
+
+    root = tmp_path_factory.mktemp("export")
+    overrides = [
+        "resolution=128x64",
+        f"data.world_root={root}/world",
+        "data.world.drives=3",
+        "data.world.frames=4",
+        "data.world.width=160",
+        "data.world.height=48",
+        "data.world.workers=1",
+        "data.world.progress=false",
+        "data.num_workers=0",
+        "data.batch_size=2",
+        "trainer.max_steps=1",
+        "trainer.max_epochs=-1",
+        "progress_bar=false",
+        "report_baseline=false",
+        "model.depth_net.width_multiplier=0.25",
+    ]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("train", overrides=overrides)
+    run(cfg, run_dir=root / "run")
+    return root / "run" / "checkpoints" / "last.ckpt"
+
+
+def export_cfg(checkpoint: Path, output_dir: Path, *extra: str):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("export", overrides=[f"checkpoint={checkpoint}", f"output_dir={output_dir}", *extra])
+
+
+def test_exports_match_pytorch_for_both_variants_and_formats(checkpoint, tmp_path):
+    import onnxruntime
+
+    from superdepth.export import export
+
+    report = export(export_cfg(checkpoint, tmp_path))
+    names = {Path(p).name for p in report["files"]}
+    assert names == {"superdepth_plain.onnx", "superdepth_plain.pt", "superdepth_flip.onnx", "superdepth_flip.pt"}
+    assert json.loads((tmp_path / "export.json").read_text()) == report
+    assert all(e["max_abs"] <= 1e-4 for e in report["files"].values())
+
+    # Independently of export(): a new batch size through the ONNX file, against the checkpoint's model.
+    module, _ = load_module(checkpoint)
+    dispnet = module.depth_net.depth_net
+    images = torch.rand(3, 3, 64, 128)
+    with torch.no_grad():
+        plain = dispnet(images)[0]
+        mirrored_back = torch.flip(dispnet(torch.flip(images, dims=[-1]))[0], dims=[-1])
+        fused = blend_flipped(plain, mirrored_back)
+    for variant, want in (("plain", plain), ("flip", fused)):
+        session = onnxruntime.InferenceSession(str(tmp_path / f"superdepth_{variant}.onnx"))
+        got = session.run(None, {"image": images.numpy()})[0]
+        assert got.shape == (3, 1, 64, 128)
+        np.testing.assert_allclose(got, want.numpy(), atol=1e-4, rtol=1e-3)
+        scripted = torch.jit.load(str(tmp_path / f"superdepth_{variant}.pt"))
+        torch.testing.assert_close(scripted(images), want, atol=1e-5, rtol=1e-4)
+    # The two variants really differ (the flip variant fuses a second pass).
+    assert not torch.allclose(plain, fused)
+
+
+def test_export_refuses_a_tampered_checkpoint_without_running_it(tmp_path):
+    from superdepth.export import export
+
+    marker = tmp_path / "ran"
+
+    class Payload:
+        def __reduce__(self):
+            return (Path.touch, (marker,))
+
+    evil = tmp_path / "evil.ckpt"
+    torch.save({"state_dict": {}, "superdepth": {"config": {}}, "x": Payload()}, evil)
+    with pytest.raises(CheckpointError, match="refused"):
+        export(export_cfg(evil, tmp_path / "out"))
+    assert not marker.exists() and not (tmp_path / "out").exists()
+
+
+def test_export_refuses_a_size_that_is_not_a_multiple_of_32(checkpoint, tmp_path):
+    from superdepth.export import export
+
+    with pytest.raises(ValueError, match=r"100x64 is not a multiple of 32 in width.*96x64"):
+        export(export_cfg(checkpoint, tmp_path, "width=100", "height=64"))
+
+
+def test_unknown_variant_is_named(checkpoint, tmp_path):
+    from superdepth.export import export
+
+    with pytest.raises(ValueError, match="unknown variant or format.*tflite"):
+        export(export_cfg(checkpoint, tmp_path, "formats=[onnx,tflite]"))
