@@ -178,7 +178,8 @@ class SuperDepthModule(pl.LightningModule):
             raise ValueError("model.on_nonfinite=skip cannot be used with more than one process; use 'raise'")
 
     # ------------------------------------------------------------------ evaluation
-    def _update_metrics(self, metric: DepthMetrics, batch: Mapping[str, Any]) -> None:
+    def update_depth_metrics(self, metric: DepthMetrics, batch: Mapping[str, Any]) -> None:
+        """Predict the batch's disparity and score it against its ``gt_depth`` (Eigen protocol order)."""
         disparity = self.predict_disparity(batch["image"]).float()
         train_width = batch["image"].shape[-1]
         # Intrinsics scale with width (fx' = fx W'/W), so the focal length at the GT width follows from the
@@ -197,7 +198,7 @@ class SuperDepthModule(pl.LightningModule):
             metric.update(depth, gt)
 
     def validation_step(self, batch: Mapping[str, Any], batch_idx: int) -> None:
-        self._update_metrics(self.val_metrics, batch)
+        self.update_depth_metrics(self.val_metrics, batch)
 
     def on_validation_epoch_end(self) -> None:
         values = self.val_metrics.compute()
@@ -205,7 +206,7 @@ class SuperDepthModule(pl.LightningModule):
         self.val_metrics.reset()
 
     def test_step(self, batch: Mapping[str, Any], batch_idx: int) -> None:
-        self._update_metrics(self.test_metrics, batch)
+        self.update_depth_metrics(self.test_metrics, batch)
 
     def on_test_epoch_end(self) -> None:
         values = self.test_metrics.compute()

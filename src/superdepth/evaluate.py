@@ -1,0 +1,124 @@
+"""Depth evaluation on the Eigen protocol: ``python -m superdepth.evaluate checkpoint=PATH`` (``superdepth-eval``).
+
+Configuration ``conf/eval.yaml``. The split and its ground truth come from the checkpoint's own data config
+(the synthetic test split for a model trained on the world), or from a ``data=`` group choice with its keys
+(``data=kitti_eigen data.root=... data.gt=gt_depths.npz``); images are fed at the checkpoint's training
+resolution. Protocol (REFERENCE.md section 1): disparity resized to the GT size, then depth = f B / (d W);
+``crop`` garg (default), eigen or null; ``max_depth`` 80 or 50; metric scale (stereo) or ``median_scaling``;
+``post_process`` adds Godard's flip post-processing at test time.
+
+``predictions=PATH.npz`` scores precomputed depth maps (metres, keys ``depth_00000`` ... in split order, any
+resolution; resized bilinearly to the GT) instead of a checkpoint, e.g. another method's output.
+
+Writes ``<output_dir>/depth_metrics.json`` (metrics, protocol, counts) and ``depth_metrics.md`` (a table row).
+Checkpoints are read as data only (``weights_only=True``).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+import hydra
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from superdepth.config import CONF_DIR, quiet_known_warnings
+from superdepth.report import METRIC_KEYS
+
+__all__ = ["evaluate_depth", "main"]
+
+log = logging.getLogger(__name__)
+
+
+def _data_config(cfg: DictConfig, run_cfg: DictConfig | None) -> DictConfig:
+    if cfg.get("data") is not None:
+        data = OmegaConf.create(OmegaConf.to_container(cfg.data, resolve=False))
+    elif run_cfg is not None:
+        data = OmegaConf.create(OmegaConf.to_container(run_cfg.data, resolve=True))
+    else:
+        raise ValueError("evaluate: give checkpoint=PATH (its data config is used) or a data=<group> choice")
+    if run_cfg is not None:
+        data.height, data.width = int(run_cfg.resolution.height), int(run_cfg.resolution.width)
+    data.eval_batch_size = int(cfg.batch_size)
+    data.num_workers = int(cfg.num_workers)
+    return data
+
+
+def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
+    """Score a checkpoint (or a predictions file) on the test split; returns what ``depth_metrics.json`` holds."""
+    from rich.progress import track
+
+    from superdepth.checkpoint import load_module
+    from superdepth.data.kitti.export_gt import read_gt_npz_item
+    from superdepth.metrics.depth import DepthMetrics
+
+    if (cfg.checkpoint is None) == (cfg.predictions is None):
+        raise ValueError("evaluate: give exactly one of checkpoint=PATH and predictions=PATH.npz")
+    module, run_cfg = (load_module(cfg.checkpoint) if cfg.checkpoint is not None else (None, None))
+    datamodule = hydra.utils.instantiate(_data_config(cfg, run_cfg))
+    datamodule.prepare_data()
+    datamodule.setup("test")
+    metric = DepthMetrics(
+        min_depth=float(cfg.min_depth), max_depth=float(cfg.max_depth), crop=cfg.crop,
+        median_scaling=bool(cfg.median_scaling), sync_on_compute=False,
+    )
+    loader = datamodule.test_dataloader()
+    if module is not None:
+        module.eval_post_process = bool(cfg.post_process)
+        with torch.no_grad():
+            for batch in track(loader, description="evaluating", disable=not cfg.progress_bar):
+                module.update_depth_metrics(metric, batch)
+    else:
+        predictions_path = Path(cfg.predictions)
+        if not predictions_path.is_file():
+            raise FileNotFoundError(f"predictions={predictions_path}: no such file")
+        with np.load(predictions_path, allow_pickle=False) as predictions:
+            for batch in track(loader, description="evaluating", disable=not cfg.progress_bar):
+                for i, index in enumerate(batch["index"].tolist()):
+                    height, width = (int(v) for v in batch["gt_size"][i])
+                    pred = torch.from_numpy(np.asarray(read_gt_npz_item(predictions, index, predictions_path)))
+                    gt = batch["gt_depth"][i : i + 1, :, :height, :width]
+                    metric.update(pred.float().reshape(1, 1, *pred.shape[-2:]), gt)
+    values = {k: float(v) for k, v in metric.compute().items()}
+    result = {
+        "metrics": values,
+        "protocol": {
+            "crop": cfg.crop, "min_depth": float(cfg.min_depth), "max_depth": float(cfg.max_depth),
+            "median_scaling": bool(cfg.median_scaling), "post_process": bool(cfg.post_process),
+        },
+        "source": str(cfg.checkpoint if cfg.checkpoint is not None else cfg.predictions),
+        "name": cfg.name,
+    }
+    output_dir = Path(cfg.output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    (output_dir / "depth_metrics.json").write_text(json.dumps(result, indent=2) + "\n")
+    row = "| " + " | ".join([str(cfg.name)] + [f"{values[k]:.3f}" for k in METRIC_KEYS]) + " |"
+    header = "| | " + " | ".join(METRIC_KEYS) + " |\n|---|" + "---|" * len(METRIC_KEYS)
+    (output_dir / "depth_metrics.md").write_text(header + "\n" + row + "\n")
+    return result
+
+
+@hydra.main(config_path=str(CONF_DIR), config_name="eval", version_base="1.3")
+def _hydra_main(cfg: DictConfig) -> None:
+    quiet_known_warnings()
+    if cfg.task != "depth":
+        raise ValueError(f"evaluate: task={cfg.task!r} is not available yet; tasks: depth")
+    result = evaluate_depth(cfg)
+    metrics = result["metrics"]
+    print(" ".join(f"{k} {metrics[k]:.4f}" for k in METRIC_KEYS) + f"  ({int(metrics['num_images'])} images)")
+    print(f"written: {Path(cfg.output_dir) / 'depth_metrics.json'}")
+
+
+def main() -> None:
+    """Console script ``superdepth-eval``."""
+    _hydra_main()
+
+
+if __name__ == "__main__":
+    main()
+    sys.exit(0)

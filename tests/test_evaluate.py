@@ -1,0 +1,105 @@
+"""Depth evaluation through the whole CLI: known predictions give the analytic metrics; checkpoints as data."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+
+from superdepth.config import CONF_DIR
+from superdepth.metrics.depth import garg_crop_mask
+
+WORLD = ["data.world.drives=3", "data.world.frames=4", "data.world.width=160", "data.world.height=48",
+         "data.world.workers=1", "data.world.progress=false", "data.num_workers=0"]
+
+
+@pytest.fixture(scope="module")
+def world_root(tmp_path_factory) -> Path:
+    from superdepth.data.synthetic import ensure_world
+
+    root = tmp_path_factory.mktemp("eval") / "world"
+    ensure_world(root, drives=3, frames=4, width=160, height=48, progress=False)
+    return root
+
+
+def _test_ground_truths(world_root: Path) -> list[np.ndarray]:
+    import hydra
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("train", overrides=["resolution=128x64", f"data.world_root={world_root}", *WORLD])
+    datamodule = hydra.utils.instantiate(cfg.data)
+    datamodule.setup("test")
+    dataset = datamodule.datasets["test"]
+    return [dataset[i]["gt_depth"][0].numpy() for i in range(len(dataset))]
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "superdepth.evaluate", *args], capture_output=True, text=True,
+                          env=dict(os.environ), timeout=300)
+
+
+def test_known_prediction_gives_the_analytic_metrics_through_the_cli(world_root, tmp_path):
+    gts = _test_ground_truths(world_root)
+    # 0.9 x GT: never above the 80 m cap, so no clamping; abs_rel 0.1, a1 1, rmse_log |log 0.9| exactly.
+    predictions = tmp_path / "pred.npz"
+    np.savez_compressed(predictions, **{f"depth_{i:05d}": 0.9 * gt for i, gt in enumerate(gts)})
+    result = _cli(f"predictions={predictions}", "data=synthetic", f"data.world_root={world_root}", *WORLD,
+                  f"output_dir={tmp_path / 'out'}", "progress_bar=false", "name=gt_x0.9")
+    assert result.returncode == 0, result.stderr[-3000:]
+    written = json.loads((tmp_path / "out" / "depth_metrics.json").read_text())
+    metrics = written["metrics"]
+    sq_rel, rmse = [], []
+    for gt in gts:
+        valid = gt[(gt > 1e-3) & (gt < 80) & garg_crop_mask(*gt.shape).numpy()].astype(np.float64)
+        sq_rel.append(np.mean((0.1 * valid) ** 2 / valid))
+        rmse.append(np.sqrt(np.mean((0.1 * valid) ** 2)))
+    assert metrics["num_images"] == len(gts)
+    assert metrics["abs_rel"] == pytest.approx(0.1, rel=1e-5)
+    assert metrics["sq_rel"] == pytest.approx(np.mean(sq_rel), rel=1e-5)
+    assert metrics["rmse"] == pytest.approx(np.mean(rmse), rel=1e-5)
+    assert metrics["rmse_log"] == pytest.approx(-math.log(0.9), rel=1e-5)
+    assert metrics["a1"] == metrics["a2"] == metrics["a3"] == 1.0
+    assert written["protocol"] == {"crop": "garg", "min_depth": 1e-3, "max_depth": 80.0,
+                                   "median_scaling": False, "post_process": False}
+    row = (tmp_path / "out" / "depth_metrics.md").read_text().splitlines()[-1]
+    assert row.startswith("| gt_x0.9 | 0.100 |")
+
+
+def test_median_scaling_recovers_a_scaled_prediction(world_root, tmp_path):
+    gts = _test_ground_truths(world_root)
+    predictions = tmp_path / "pred.npz"
+    np.savez_compressed(predictions, **{f"depth_{i:05d}": 0.25 * gt for i, gt in enumerate(gts)})
+    result = _cli(f"predictions={predictions}", "data=synthetic", f"data.world_root={world_root}", *WORLD,
+                  f"output_dir={tmp_path / 'out'}", "progress_bar=false", "median_scaling=true")
+    assert result.returncode == 0, result.stderr[-3000:]
+    metrics = json.loads((tmp_path / "out" / "depth_metrics.json").read_text())["metrics"]
+    assert metrics["abs_rel"] == pytest.approx(0.0, abs=1e-6)
+    assert metrics["ratio_median"] == pytest.approx(4.0, rel=1e-5)
+
+
+def test_eval_refuses_a_tampered_checkpoint_without_running_it(tmp_path):
+    import torch
+
+    marker = tmp_path / "ran"
+
+    class Payload:
+        def __reduce__(self):
+            return (Path.touch, (marker,))
+
+    evil = tmp_path / "evil.ckpt"
+    torch.save({"state_dict": {}, "x": Payload()}, evil)
+    result = _cli(f"checkpoint={evil}", f"output_dir={tmp_path / 'out'}", "progress_bar=false")
+    assert result.returncode != 0 and "refused" in result.stderr
+    assert not marker.exists()
+
+
+def test_needs_exactly_one_source(tmp_path):
+    result = _cli(f"output_dir={tmp_path}", "progress_bar=false")
+    assert result.returncode != 0 and "exactly one of checkpoint" in result.stderr
