@@ -104,6 +104,9 @@ class SuperDepthModule(pl.LightningModule):
         self.on_nonfinite = on_nonfinite
         self.log_images_every_n_steps = int(log_images_every_n_steps)
         self.channels_last = bool(channels_last)
+        # The training calibration (focal length / image width, baseline in metres), recorded from the first
+        # training batch and saved with the weights, so a checkpoint alone turns disparity into metric depth.
+        self.register_buffer("calibration", torch.zeros(2))
         metric_kwargs = dict(metrics or {})
         self.val_metrics = DepthMetrics(**metric_kwargs)
         self.test_metrics = DepthMetrics(**metric_kwargs)
@@ -129,6 +132,9 @@ class SuperDepthModule(pl.LightningModule):
     # ------------------------------------------------------------------ training
     def training_step(self, batch: Mapping[str, Any], batch_idx: int) -> torch.Tensor | None:
         image, source = batch["image"], batch["stereo"]
+        if not bool(self.calibration.any()):
+            focal_over_width = batch["K"][0, 0, 0].float() / image.shape[-1]
+            self.calibration.copy_(torch.stack([focal_over_width, batch["baseline"][0].float()]))
         disparities = self(image)
         loss, terms = self.stereo_loss(disparities, image, source)
         terms = {f"stereo/{k}": v for k, v in terms.items()}
