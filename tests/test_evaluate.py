@@ -16,8 +16,9 @@ from hydra import compose, initialize_config_dir
 from superdepth.config import CONF_DIR
 from superdepth.metrics.depth import garg_crop_mask
 
-WORLD = ["data.world.drives=3", "data.world.frames=4", "data.world.width=160", "data.world.height=48",
-         "data.world.workers=1", "data.world.progress=false", "data.num_workers=0"]
+from run_helpers import tiny_world_overrides, write_tampered_checkpoint
+
+WORLD = tiny_world_overrides(None)  # the world root is given per test
 
 
 @pytest.fixture(scope="module")
@@ -85,16 +86,8 @@ def test_median_scaling_recovers_a_scaled_prediction(world_root, tmp_path):
 
 
 def test_eval_refuses_a_tampered_checkpoint_without_running_it(tmp_path):
-    import torch
-
-    marker = tmp_path / "ran"
-
-    class Payload:
-        def __reduce__(self):
-            return (Path.touch, (marker,))
-
     evil = tmp_path / "evil.ckpt"
-    torch.save({"state_dict": {}, "x": Payload()}, evil)
+    marker = write_tampered_checkpoint(evil)
     result = _cli(f"checkpoint={evil}", f"output_dir={tmp_path / 'out'}", "progress_bar=false")
     assert result.returncode != 0 and "refused" in result.stderr
     assert not marker.exists()

@@ -14,34 +14,12 @@ from superdepth.checkpoint import CheckpointError, load_module
 from superdepth.config import CONF_DIR
 from superdepth.networks.flip import blend_flipped
 
+from run_helpers import train_one_step, write_tampered_checkpoint
+
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory) -> Path:
-    """A one-step training run of a slim model on a tiny world: a real superdepth checkpoint."""
-    from superdepth.train import run
-
-    root = tmp_path_factory.mktemp("export")
-    overrides = [
-        "resolution=128x64",
-        f"data.world_root={root}/world",
-        "data.world.drives=3",
-        "data.world.frames=4",
-        "data.world.width=160",
-        "data.world.height=48",
-        "data.world.workers=1",
-        "data.world.progress=false",
-        "data.num_workers=0",
-        "data.batch_size=2",
-        "trainer.max_steps=1",
-        "trainer.max_epochs=-1",
-        "progress_bar=false",
-        "report_baseline=false",
-        "model.depth_net.width_multiplier=0.25",
-    ]
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("train", overrides=overrides)
-    run(cfg, run_dir=root / "run")
-    return root / "run" / "checkpoints" / "last.ckpt"
+    return train_one_step(tmp_path_factory.mktemp("export"))
 
 
 def export_cfg(checkpoint: Path, output_dir: Path, *extra: str):
@@ -82,14 +60,8 @@ def test_exports_match_pytorch_for_both_variants_and_formats(checkpoint, tmp_pat
 def test_export_refuses_a_tampered_checkpoint_without_running_it(tmp_path):
     from superdepth.export import export
 
-    marker = tmp_path / "ran"
-
-    class Payload:
-        def __reduce__(self):
-            return (Path.touch, (marker,))
-
     evil = tmp_path / "evil.ckpt"
-    torch.save({"state_dict": {}, "superdepth": {"config": {}}, "x": Payload()}, evil)
+    marker = write_tampered_checkpoint(evil)
     with pytest.raises(CheckpointError, match="refused"):
         export(export_cfg(evil, tmp_path / "out"))
     assert not marker.exists() and not (tmp_path / "out").exists()

@@ -9,27 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 from PIL import Image
 
-from superdepth.config import CONF_DIR
+from run_helpers import train_one_step, write_tampered_checkpoint
 
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory) -> Path:
-    from superdepth.train import run
-
-    root = tmp_path_factory.mktemp("predict")
-    overrides = [
-        "resolution=128x64", f"data.world_root={root}/world", "data.world.drives=3", "data.world.frames=4",
-        "data.world.width=160", "data.world.height=48", "data.world.workers=1", "data.world.progress=false",
-        "data.num_workers=0", "data.batch_size=2", "trainer.max_steps=1", "trainer.max_epochs=-1",
-        "progress_bar=false", "report_baseline=false", "model.depth_net.width_multiplier=0.25",
-    ]
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("train", overrides=overrides)
-    run(cfg, run_dir=root / "run")
-    return root / "run" / "checkpoints" / "last.ckpt"
+    return train_one_step(tmp_path_factory.mktemp("predict"))
 
 
 @pytest.fixture(scope="module")
@@ -88,14 +75,8 @@ def test_missing_input_is_named(checkpoint, tmp_path):
 
 
 def test_predict_refuses_a_tampered_checkpoint_without_running_it(photos, tmp_path):
-    marker = tmp_path / "ran"
-
-    class Payload:
-        def __reduce__(self):
-            return (Path.touch, (marker,))
-
     evil = tmp_path / "evil.ckpt"
-    torch.save({"state_dict": {}, "x": Payload()}, evil)
+    marker = write_tampered_checkpoint(evil)
     result = _cli(f"checkpoint={evil}", f"input={photos}", f"output_dir={tmp_path / 'out'}")
     assert result.returncode != 0 and "refused" in result.stderr
     assert not marker.exists()

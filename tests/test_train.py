@@ -21,6 +21,8 @@ from superdepth.checkpoint import load_checkpoint, load_module
 from superdepth.config import CONF_DIR
 from superdepth.system import NonFiniteLossError
 
+from run_helpers import write_tampered_checkpoint
+
 UPSAMPLERS = ("resize_conv", "deconv", "subpixel", "bilinear")
 
 # Steps called outside a Trainer log into nothing; Lightning says so on every call.
@@ -162,18 +164,12 @@ def test_fit_writes_checkpoints_metrics_and_a_loadable_checkpoint(cache, tmp_pat
 
 
 def test_tampered_checkpoint_is_refused_without_running_code(tmp_path):
-    marker = tmp_path / "ran"
-
-    class Payload:
-        def __reduce__(self):
-            return (Path.touch, (marker,))
-
-    path = tmp_path / "evil.ckpt"
-    torch.save({"state_dict": {}, "payload": Payload()}, path)
     from superdepth.checkpoint import CheckpointError
 
+    evil = tmp_path / "evil.ckpt"
+    marker = write_tampered_checkpoint(evil)
     with pytest.raises(CheckpointError, match="refused"):
-        load_checkpoint(path)
+        load_checkpoint(evil)
     assert not marker.exists()
 
 

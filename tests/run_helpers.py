@@ -1,0 +1,57 @@
+"""Shared pieces of the entry-point tests: a tiny training run's overrides, a real checkpoint, a tampered one."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from hydra import compose, initialize_config_dir
+
+from superdepth.config import CONF_DIR
+
+
+def tiny_world_overrides(world_root: Path | None, drives: int = 3, frames: int = 4) -> list[str]:
+    """Hydra overrides for the synthetic world at 160x48, rendered into ``world_root`` (``None``: the caller
+    gives ``data.world_root``), loaded in-process."""
+    root = [f"data.world_root={world_root}"] if world_root is not None else []
+    return root + [
+        f"data.world.drives={drives}",
+        f"data.world.frames={frames}",
+        "data.world.width=160",
+        "data.world.height=48",
+        "data.world.workers=1",
+        "data.world.progress=false",
+        "data.num_workers=0",
+    ]
+
+
+def train_one_step(root: Path) -> Path:
+    """A one-step training run of a slim model at 128x64 on a tiny world; returns its last.ckpt."""
+    from superdepth.train import run
+
+    overrides = [
+        "resolution=128x64",
+        *tiny_world_overrides(root / "world"),
+        "data.batch_size=2",
+        "trainer.max_steps=1",
+        "trainer.max_epochs=-1",
+        "progress_bar=false",
+        "report_baseline=false",
+        "model.depth_net.width_multiplier=0.25",
+    ]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("train", overrides=overrides)
+    run(cfg, run_dir=root / "run")
+    return root / "run" / "checkpoints" / "last.ckpt"
+
+
+def write_tampered_checkpoint(path: Path) -> Path:
+    """A checkpoint whose unpickling would create a marker file (i.e. run code); returns the marker's path."""
+    marker = path.with_name(path.stem + "_payload_ran")
+
+    class RunsCodeOnLoad:
+        def __reduce__(self):
+            return (Path.touch, (marker,))
+
+    torch.save({"state_dict": {}, "superdepth": {"config": {}}, "payload": RunsCodeOnLoad()}, path)
+    return marker
