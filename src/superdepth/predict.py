@@ -29,7 +29,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from omegaconf import DictConfig
-from PIL import Image, UnidentifiedImageError
+from PIL import Image
 
 from superdepth.config import CONF_DIR, quiet_known_warnings
 
@@ -78,17 +78,13 @@ def write_ply(path: Path, depth: np.ndarray, colours: np.ndarray, focal_px: floa
         f.write(vertices.tobytes())
 
 
-def _read_rgb(path: Path) -> np.ndarray:
-    with Image.open(path) as image:
-        return np.asarray(image.convert("RGB"), dtype=np.uint8)
-
-
 def predict(cfg: DictConfig) -> dict[str, Any]:
     """Predict every input; returns ``{"written": [...], "failed": {path: reason}}``."""
     from rich.progress import track
 
     from superdepth import viz
     from superdepth.checkpoint import load_module
+    from superdepth.data.kitti.frames import read_rgb_image
 
     device = torch.device(cfg.device or ("cuda" if torch.cuda.is_available() else "cpu"))
     module, run_cfg = load_module(cfg.checkpoint, map_location=device)
@@ -108,8 +104,8 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
         images, tensors = [], []
         for path in files[start : start + batch_size]:
             try:
-                rgb = _read_rgb(path)
-            except (OSError, UnidentifiedImageError, ValueError) as err:
+                rgb = np.asarray(read_rgb_image(path), dtype=np.uint8)
+            except OSError as err:  # read_rgb_image raises OSError, naming the file, for anything undecodable
                 failed[str(path)] = f"unreadable image ({err})"
                 log.error("%s: unreadable image, skipped (%s)", path, err)
                 continue
