@@ -13,13 +13,18 @@ ARGS   ?=
 HAS_CUDA := $(shell nvidia-smi -L >/dev/null 2>&1 && echo yes || echo no)
 TORCH_CPU := torch==2.13.0
 
-.PHONY: install test train bench clean-venv help
+.PHONY: install test train bench ablation-table resolution-sweep odometry-table clean-venv help
 
 help:
 	@echo "make test     install (once) and run the test suite"
 	@echo "make train    install (once) and run the main job (experiment=quick) on the embedded synthetic world"
 	@echo "              ARGS=\"...\" passes Hydra overrides, e.g. ARGS=\"experiment=paper_sp data=kitti_eigen data.root=/data/kitti\""
 	@echo "make bench    throughput and memory per up-sampler / resolution / precision (results/bench.md)"
+	@echo "make ablation-table      the paper's Table 1 (4 variants) -> results/ablation.{md,tex,json}"
+	@echo "make resolution-sweep    the paper's Fig. 3 (metrics vs resolution) -> results/resolution_sweep.{md,tex,json,png}"
+	@echo "make odometry-table      the paper's Table 2 (pose stage) -> results/odometry.{md,tex,json}"
+	@echo "                         DATA= RES= TRAINER= choose the setting (default: synthetic world, CPU sizes, cpu);"
+	@echo "                         e.g. DATA=kitti_eigen RES=1024x384 TRAINER=ddp_8xv100 for the paper's"
 	@echo "make install  create $(VENV) and install superdepth editable with its dev extra"
 
 $(STAMP): pyproject.toml
@@ -42,6 +47,22 @@ train: $(STAMP)
 # Training / inference throughput per up-sampler, resolution, precision, memory format -> results/bench.{json,md}
 bench: $(STAMP)
 	$(PY) -m superdepth.bench $(ARGS)
+
+# The table drivers (experiments/). Runs live in runs/tables/ and are reused (or resumed) when they exist.
+DATA        ?=
+RES         ?=
+RESOLUTIONS ?=
+TRAINER     ?=
+TABLE_FLAGS  = $(if $(DATA),--data $(DATA)) $(if $(TRAINER),--trainer $(TRAINER))
+
+ablation-table: $(STAMP)
+	$(PY) experiments/ablation_table.py $(TABLE_FLAGS) $(if $(RES),--resolution $(RES)) $(ARGS)
+
+resolution-sweep: $(STAMP)
+	$(PY) experiments/resolution_sweep.py $(TABLE_FLAGS) $(if $(RESOLUTIONS),--resolutions "$(RESOLUTIONS)") $(ARGS)
+
+odometry-table: $(STAMP)
+	$(PY) experiments/odometry_table.py $(TABLE_FLAGS) $(if $(RES),--resolution $(RES)) $(ARGS)
 
 clean-venv:
 	rm -rf $(VENV)

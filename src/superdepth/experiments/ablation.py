@@ -1,0 +1,145 @@
+"""``make ablation-table``: the paper's Table 1 ablation (Ours, Ours-SP, Ours-FA, Ours-SP+FA).
+
+Trains (or reuses, or resumes) the four variants of ``conf/tables/ablation.yaml``, evaluates each best
+checkpoint with one protocol (``evaluation:``) and writes ``<output>.md``, ``<output>.tex`` (the paper's
+column layout, best value per column in bold) and ``<output>.json`` (every number, run dir, checkpoint and
+wall time). The FA variants fine-tune the best checkpoint of their base variant.
+
+    python experiments/ablation_table.py [--data D] [--resolution R] [--trainer T] [KEY=VALUE ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from typing import Any, Sequence
+
+from omegaconf import DictConfig, OmegaConf
+
+from superdepth.experiments.cli import (
+    add_common_arguments,
+    configure_logging,
+    load_table_config,
+    merge_overrides,
+    output_paths,
+    schedule_overrides,
+)
+from superdepth.experiments.runs import RunFailedError, evaluate_run, run_dir_for, train_or_reuse
+from superdepth.experiments.tables import DEPTH_COLUMNS, Column, latex_table, markdown_table
+
+__all__ = ["ABLATION_COLUMNS", "ablation_runs", "main", "write_ablation_table"]
+
+log = logging.getLogger(__name__)
+
+ABLATION_COLUMNS = (
+    Column("method", "Method"),
+    Column("resolution", "Resolution"),
+    Column("dataset", "Dataset"),
+    Column("train", "Train"),
+    *DEPTH_COLUMNS,
+)
+
+
+def ablation_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, progress: bool = True) -> list[dict[str, Any]]:
+    """Train or reuse every variant, evaluate it; one row per variant (``None`` metrics in a dry run)."""
+    runtime = [] if progress else ["progress_bar=false"]
+    finished: dict[str, dict[str, Any] | None] = {}
+    rows = []
+    variants = list(cfg.variants)
+    for number, variant in enumerate(variants, start=1):
+        base = [
+            f"experiment={variant.experiment}",
+            f"data={cfg.data}",
+            f"resolution={cfg.resolution}",
+            f"trainer={cfg.trainer}",
+        ]
+        init = []
+        if variant.get("init_from"):
+            if variant.init_from not in finished:
+                raise ValueError(f"variant {variant.key}: init_from={variant.init_from} must name an earlier variant")
+            parent = finished[variant.init_from]
+            init = [f"init_from={parent['checkpoint'] if parent else '<best checkpoint of ' + variant.init_from + '>'}"]
+        overrides = merge_overrides(base, schedule_overrides(cfg.schedule, cfg.trainer, variant.stage), init, extra)
+        run_dir = run_dir_for(cfg.runs_dir, str(variant.experiment), overrides)
+        log.info("[%d/%d] %s: %s", number, len(variants), variant.label, run_dir)
+        if dry_run and _parent_missing(variant, finished):
+            print(" ".join(["python -m superdepth.train", *overrides]))
+            finished[variant.key] = None
+            continue
+        metrics = train_or_reuse(run_dir, overrides, dry_run=dry_run, runtime=runtime)
+        finished[variant.key] = metrics
+        row: dict[str, Any] = {
+            "key": variant.key, "method": variant.label, "dataset": cfg.dataset_labels.get(cfg.data, cfg.data),
+            "train": "S", "run_dir": str(run_dir), "overrides": overrides,
+        }
+        if metrics is None or dry_run:
+            rows.append(row)
+            continue
+        evaluation = evaluate_run(run_dir, metrics["checkpoint"], OmegaConf.to_container(cfg.evaluation), progress)
+        row.update(
+            resolution=metrics["config"]["resolution"], checkpoint=metrics["checkpoint"],
+            global_step=metrics["global_step"], wall_time_s=metrics["wall_time_s"],
+            constant_depth_baseline=metrics.get("constant_depth_baseline"), **evaluation["metrics"],
+        )
+        rows.append(row)
+    return rows
+
+
+def _parent_missing(variant: DictConfig, finished: dict[str, Any]) -> bool:
+    return bool(variant.get("init_from")) and finished.get(variant.init_from) is None
+
+
+def write_ablation_table(rows: Sequence[dict[str, Any]], cfg: DictConfig, command: str, wall_time_s: float) -> list[str]:
+    """Write ``<output>.md``, ``.tex`` and ``.json``; returns their paths."""
+    md_path, tex_path, json_path = output_paths(cfg.output, ".md", ".tex", ".json")
+    protocol = cfg.evaluation
+    scale = "median scaling" if protocol.median_scaling else "metric scale from the stereo baseline"
+    images = int(rows[0].get("num_images", 0))
+    notes = [
+        f"Eigen metrics on the {cfg.data} test split ({images} images), crop {protocol.crop}, depth capped at "
+        f"{protocol.max_depth:g} m, {scale}{', flip post-processing' if protocol.post_process else ''}. "
+        "Train: S = stereo self-supervision.",
+    ]
+    constant = rows[0].get("constant_depth_baseline")
+    if constant:
+        notes.append(
+            f"For scale: the best constant depth ({constant['constant_depth_m']:.1f} m, the split's median) scores "
+            f"Abs Rel {constant['abs_rel']:.3f}, RMSE {constant['rmse']:.3f}, δ<1.25 {constant['a1']:.3f}."
+        )
+    runs = ", ".join(f"{r['method']} {r['global_step']} steps in {r['wall_time_s'] / 60:.1f} min" for r in rows)
+    notes.append(f"Training: {runs}. Made by `{command}` in {wall_time_s / 60:.1f} min in all.")
+    md_path.write_text(markdown_table(ABLATION_COLUMNS, rows) + "\n" + "\n\n".join(notes) + "\n")
+    caption = (f"Ablation on the {cfg.data} test split, {protocol.crop} crop, cap {protocol.max_depth:g} m. "
+               "Lower is better for Abs Rel, Sq Rel, RMSE, RMSE log; higher for the delta columns.")
+    tex_path.write_text(latex_table(ABLATION_COLUMNS, rows, caption=caption, label="table:ablation"))
+    record = {"rows": list(rows), "protocol": OmegaConf.to_container(protocol), "command": command,
+              "wall_time_s": round(wall_time_s, 1)}
+    json_path.write_text(json.dumps(record, indent=2) + "\n")
+    return [str(md_path), str(tex_path), str(json_path)]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``experiments/ablation_table.py``; returns the exit status."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--resolution", help="resolution config group (conf/resolution), e.g. 256x96 or 1024x384")
+    add_common_arguments(parser)
+    given = list(argv) if argv is not None else sys.argv[1:]
+    args = parser.parse_args(given)
+    configure_logging()
+    cfg = load_table_config("ablation", args, ("data", "resolution", "trainer", "schedule", "runs_dir", "output"))
+    started = time.perf_counter()
+    try:
+        rows = ablation_runs(cfg, args.overrides, dry_run=args.dry_run, progress=not args.no_progress)
+    except RunFailedError as error:
+        log.error("ablation table: %s", error)
+        return 1
+    if args.dry_run:
+        return 0
+    command = " ".join(["python experiments/ablation_table.py", *given])
+    for path in write_ablation_table(rows, cfg, command, time.perf_counter() - started):
+        log.info("written: %s", path)
+    print(markdown_table(ABLATION_COLUMNS, rows))
+    return 0

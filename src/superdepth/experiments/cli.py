@@ -1,0 +1,92 @@
+"""The command line shared by the table drivers: table config, data / resolution / trainer choices, the
+training schedule, extra Hydra overrides, dry runs."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+from typing import Sequence
+
+from omegaconf import DictConfig, OmegaConf
+
+from superdepth.config import CONF_DIR
+
+__all__ = [
+    "add_common_arguments",
+    "configure_logging",
+    "load_table_config",
+    "merge_overrides",
+    "output_paths",
+    "override_key",
+    "schedule_overrides",
+]
+
+TABLES_DIR = CONF_DIR / "tables"
+
+
+def add_common_arguments(parser: argparse.ArgumentParser) -> None:
+    """Flags every driver takes; each replaces the key of the same name in its ``conf/tables/*.yaml``."""
+    parser.add_argument("--data", help="data config group (conf/data), e.g. synthetic or kitti_eigen")
+    parser.add_argument("--trainer", help="trainer config group (conf/trainer), e.g. cpu, gpu, ddp_8xv100")
+    parser.add_argument("--schedule", choices=("auto", "cpu", "paper"),
+                        help="training schedule (conf/tables/schedules.yaml); auto: cpu when --trainer cpu")
+    parser.add_argument("--runs-dir", help="where the training runs live (shared between the drivers)")
+    parser.add_argument("--output", help="output path prefix of the table files, e.g. results/ablation")
+    parser.add_argument("--dry-run", action="store_true", help="print the training commands, train nothing")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars (logs, CI)")
+    parser.add_argument("overrides", nargs="*", metavar="KEY=VALUE",
+                        help="Hydra overrides added to every training run (they win over the driver's own)")
+
+
+def load_table_config(name: str, args: argparse.Namespace, keys: Sequence[str]) -> DictConfig:
+    """``conf/tables/<name>.yaml`` with the command-line values of ``keys`` (attribute names of ``args``) merged in."""
+    path = TABLES_DIR / f"{name}.yaml"
+    if not path.is_file():
+        raise FileNotFoundError(f"table config {path} not found")
+    cfg = OmegaConf.load(path)
+    for key in keys:
+        value = getattr(args, key, None)
+        if value is not None:
+            OmegaConf.update(cfg, key, value, force_add=True)
+    return cfg
+
+
+def override_key(override: str) -> str:
+    """The config key an override sets: ``trainer.max_steps=5`` -> ``trainer.max_steps``, ``+a.b=1`` -> ``a.b``."""
+    key = override.split("=", 1)[0]
+    return key.lstrip("+~").removeprefix("override ").strip()
+
+
+def merge_overrides(*lists: Sequence[str]) -> list[str]:
+    """Concatenate override lists; a later override of the same key replaces the earlier one (in its place),
+    so that ``ARGS="resolution=128x64"`` replaces the driver's ``resolution=`` instead of Hydra refusing two."""
+    merged: dict[str, str] = {}
+    for overrides in lists:
+        for override in overrides:
+            if "=" not in override:
+                raise ValueError(f"override {override!r} is not KEY=VALUE")
+            merged[override_key(override)] = override
+    return list(merged.values())
+
+
+def schedule_overrides(schedule: str, trainer: str, stage: str) -> list[str]:
+    """The overrides of ``stage`` (stereo, finetune, pose) in ``schedule`` (auto, cpu, paper)."""
+    schedules = OmegaConf.load(TABLES_DIR / "schedules.yaml")
+    name = ("cpu" if trainer == "cpu" else "paper") if schedule == "auto" else schedule
+    if name not in schedules:
+        raise ValueError(f"schedule {schedule!r}: not in {TABLES_DIR / 'schedules.yaml'} (has {list(schedules)})")
+    if stage not in schedules[name]:
+        raise ValueError(f"schedule {name!r} has no stage {stage!r} (has {list(schedules[name])})")
+    return [str(o) for o in schedules[name][stage]]
+
+
+def configure_logging() -> None:
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+
+
+def output_paths(prefix: str | Path, *suffixes: str) -> list[Path]:
+    """``prefix`` + each suffix, with the parent folder created."""
+    prefix = Path(prefix)
+    prefix.parent.mkdir(parents=True, exist_ok=True)
+    return [prefix.with_name(prefix.name + s) for s in suffixes]

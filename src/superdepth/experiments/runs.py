@@ -1,0 +1,139 @@
+"""Train-or-reuse for the table drivers: one training run per override list, in a folder named by its hash.
+
+A run is identified by its Hydra overrides (order does not matter). Its folder is
+``<runs_root>/<prefix>-<hash>``, so the ablation table and the resolution sweep share the runs they have in
+common (the 256x96 baseline is both), and a smoke run with ``trainer.max_steps=5`` never overwrites a real one.
+
+- A finished run (``metrics.json`` present) is reused as it is.
+- An unfinished one (``checkpoints/last.ckpt`` but no ``metrics.json``: a crash, Ctrl-C, a preempted job) is
+  resumed with ``ckpt_path=last``, so nothing trained is lost.
+- Training runs in a subprocess (``python -m superdepth.train``), so that Lightning's DDP launcher re-runs the
+  training entry point, not the driver, and a failed run leaves the driver with a clear message.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+__all__ = [
+    "RUN_SPEC_FILE",
+    "RunFailedError",
+    "evaluate_run",
+    "run_dir_for",
+    "run_key",
+    "train_command",
+    "train_or_reuse",
+]
+
+log = logging.getLogger(__name__)
+
+RUN_SPEC_FILE = "table_run.json"
+
+
+class RunFailedError(RuntimeError):
+    """A training or evaluation run of a table driver did not finish."""
+
+
+def run_key(overrides: Sequence[str]) -> str:
+    """A short stable hash of an override list, independent of its order."""
+    text = "\n".join(sorted(str(o) for o in overrides))
+    return hashlib.sha256(text.encode()).hexdigest()[:8]
+
+
+def run_dir_for(runs_root: str | Path, prefix: str, overrides: Sequence[str]) -> Path:
+    """``<runs_root>/<prefix>-<hash of overrides>``."""
+    return Path(runs_root) / f"{prefix}-{run_key(overrides)}"
+
+
+def train_command(run_dir: Path, overrides: Sequence[str], resume: bool = False, runtime: Sequence[str] = ()) -> list[str]:
+    """The ``python -m superdepth.train`` command line of one run (``runtime``: overrides that do not change
+    what is trained, e.g. ``progress_bar=false``)."""
+    command = [sys.executable, "-m", "superdepth.train", *overrides, *runtime, f"hydra.run.dir={run_dir}"]
+    if resume:
+        command.append("ckpt_path=last")
+    return command
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise RunFailedError(f"{path}: not valid JSON ({error}); remove the file to redo this step") from error
+
+
+def train_or_reuse(
+    run_dir: str | Path, overrides: Sequence[str], dry_run: bool = False, runtime: Sequence[str] = ()
+) -> dict[str, Any] | None:
+    """Train the run of ``overrides`` in ``run_dir`` unless it is finished; returns its ``metrics.json``.
+
+    ``runtime`` overrides are passed to the training but are not part of the run's identity.
+    With ``dry_run`` prints the command instead and returns the metrics only of an already finished run.
+    Raises ``RunFailedError`` when the training exits non-zero or ``run_dir`` holds a different run.
+    """
+    run_dir = Path(run_dir)
+    overrides = [str(o) for o in overrides]
+    spec_path = run_dir / RUN_SPEC_FILE
+    if spec_path.is_file():
+        recorded = _read_json(spec_path).get("overrides")
+        if sorted(recorded or []) != sorted(overrides):
+            raise RunFailedError(
+                f"{run_dir} holds a different run ({spec_path}: {recorded}), not {overrides}. "
+                "Remove the folder or give the driver another --runs-dir."
+            )
+    metrics_path = run_dir / "metrics.json"
+    if metrics_path.is_file():
+        log.info("reusing the finished run %s", run_dir)
+        return _read_json(metrics_path)
+    resume = (run_dir / "checkpoints" / "last.ckpt").is_file()
+    command = train_command(run_dir, overrides, resume=resume, runtime=runtime)
+    if dry_run:
+        print(shlex.join(command))
+        return None
+    run_dir.mkdir(parents=True, exist_ok=True)
+    spec_path.write_text(json.dumps({"overrides": overrides}, indent=2) + "\n")
+    log.info("%s %s", "resuming" if resume else "training", run_dir)
+    completed = subprocess.run(command, env={**os.environ, "HYDRA_FULL_ERROR": "1"}, check=False)
+    if completed.returncode != 0 or not metrics_path.is_file():
+        raise RunFailedError(
+            f"training exited with status {completed.returncode} in {run_dir} (log: {run_dir / 'train.log'}). "
+            "Run the same driver command again to resume it from its last checkpoint."
+        )
+    return _read_json(metrics_path)
+
+
+def _override_value(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return str(value).lower()
+    return str(value)
+
+
+def evaluate_run(run_dir: str | Path, checkpoint: str | Path, protocol: Mapping[str, Any], progress: bool = True) -> dict[str, Any]:
+    """Depth metrics of ``checkpoint`` under ``protocol`` (keys of ``conf/eval.yaml``: crop, max_depth, ...),
+    written to ``<run_dir>/eval/depth_metrics.json``; reused when that file has the same checkpoint and protocol."""
+    from hydra import compose, initialize_config_dir
+
+    from superdepth.config import CONF_DIR
+    from superdepth.evaluate import evaluate_depth
+
+    output_dir = Path(run_dir) / "eval"
+    result_path = output_dir / "depth_metrics.json"
+    if result_path.is_file():
+        previous = _read_json(result_path)
+        same_protocol = all(previous.get("protocol", {}).get(k) == v for k, v in protocol.items())
+        if previous.get("source") == str(checkpoint) and same_protocol:
+            return previous
+    overrides = [f"checkpoint={checkpoint}", f"output_dir={output_dir}", f"progress_bar={str(progress).lower()}"]
+    overrides += [f"{k}={_override_value(v)}" for k, v in protocol.items()]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("eval", overrides=overrides)
+    return evaluate_depth(cfg)
