@@ -24,7 +24,8 @@ help:
 	@echo "make resolution-sweep    the paper's Fig. 3 (metrics vs resolution) -> results/resolution_sweep.{md,tex,json,png}"
 	@echo "make odometry-table      the paper's Table 2 (pose stage) -> results/odometry.{md,tex,json}"
 	@echo "                         DATA= RES= TRAINER= choose the setting (default: synthetic world, CPU sizes, cpu);"
-	@echo "                         e.g. DATA=kitti_eigen RES=1024x384 TRAINER=ddp_8xv100 for the paper's"
+	@echo "                         e.g. DATA=kitti_eigen RES=1024x384 TRAINER=ddp_8xv100 for the paper's;"
+	@echo "                         odometry-table: DATA=kitti_odometry STEREO_DATA=kitti_eigen; ARGS=\"k=v ...\" for every run"
 	@echo "make install  create $(VENV) and install superdepth editable with its dev extra"
 
 $(STAMP): pyproject.toml
@@ -53,6 +54,7 @@ DATA        ?=
 RES         ?=
 RESOLUTIONS ?=
 TRAINER     ?=
+STEREO_DATA ?=
 TABLE_FLAGS  = $(if $(DATA),--data $(DATA)) $(if $(TRAINER),--trainer $(TRAINER))
 
 ablation-table: $(STAMP)
@@ -62,7 +64,7 @@ resolution-sweep: $(STAMP)
 	$(PY) experiments/resolution_sweep.py $(TABLE_FLAGS) $(if $(RESOLUTIONS),--resolutions "$(RESOLUTIONS)") $(ARGS)
 
 odometry-table: $(STAMP)
-	$(PY) experiments/odometry_table.py $(TABLE_FLAGS) $(if $(RES),--resolution $(RES)) $(ARGS)
+	$(PY) experiments/odometry_table.py $(TABLE_FLAGS) $(if $(STEREO_DATA),--stereo-data $(STEREO_DATA)) $(if $(RES),--resolution $(RES)) $(ARGS)
 
 clean-venv:
 	rm -rf $(VENV)

@@ -1,6 +1,8 @@
-# `python -m superdepth.predict checkpoint=PATH input=IMAGES` (console script superdepth-predict).
+# `python -m superdepth.predict checkpoint=PATH input=IMAGES_OR_VIDEOS` (console script superdepth-predict).
 checkpoint: ???
-# An image file, a folder of images, or a glob pattern (quote it: input='photos/*.jpg').
+# An image or video file, a folder of images and videos, or a glob pattern (quote it: input='photos/*.jpg').
+# Videos (.mp4 .avi .mov .mkv .webm, or any file FFmpeg opens when named explicitly) are decoded frame by frame;
+# frame i of clip.mp4 is written as <output_dir>/clip/clip_<i:06d>_disp.png (and _depth.npy, .ply).
 input: ???
 output_dir: predictions
 batch_size: 4
@@ -14,6 +16,13 @@ disp_range: null
 focal_px: null
 baseline_m: null
 point_cloud: false
+# Videos: predict every n-th frame (i counts all frames, so every_n_frames=2 writes 000000, 000002, ...),
+# at most max_frames of them per video (null: all).
+every_n_frames: 1
+max_frames: null
+# Also encode each video's colour-mapped disparity as <output_dir>/<clip>_disp.mp4 (h264, else mpeg4) at the
+# source frame rate / every_n_frames. Per-frame colour ranges flicker; set disp_range for a steady video.
+video_out: false
 # Godard's test-time flip post-processing (a no-op for a model trained with flip augmentation).
 post_process: false
 progress_bar: true

@@ -55,3 +55,33 @@ def write_tampered_checkpoint(path: Path) -> Path:
 
     torch.save({"state_dict": {}, "superdepth": {"config": {}}, "payload": RunsCodeOnLoad()}, path)
     return marker
+
+
+def train_pose_one_step(root: Path, odometry_frames: int = 6) -> Path:
+    """A one-step pose-stage run (experiment=paper_pose, from scratch) of a slim model at 128x64 on a tiny world
+    rendered with its odometry drives into ``root / "world"``; returns its last.ckpt.
+
+    It trains on the world's raw layout (whose splits carry depth ground truth for validation and test); the
+    world's ``odometry/`` folder then holds the same drives as odometry sequences for ``task=odometry``."""
+    from superdepth.train import run
+
+    overrides = [
+        "experiment=paper_pose",
+        "init_from=null",
+        "data=synthetic",
+        "resolution=128x64",
+        *tiny_world_overrides(root / "world"),
+        "data.world.odometry=true",
+        f"data.world.odometry_frames={odometry_frames}",
+        "data.batch_size=2",
+        "trainer=cpu",
+        "trainer.max_steps=1",
+        "trainer.max_epochs=-1",
+        "progress_bar=false",
+        "report_baseline=false",
+        "model.depth_net.width_multiplier=0.25",
+    ]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("train", overrides=overrides)
+    run(cfg, run_dir=root / "run")
+    return root / "run" / "checkpoints" / "last.ckpt"

@@ -160,7 +160,7 @@ def test_odometry_poses_agree_with_raw_oxts_poses(world, info):
     raw = KittiRawDataset(world / "raw", split, height=H, width=W, context_offsets=(1,))
     for a, b in zip(odometry, raw):
         torch.testing.assert_close(a["image"], b["image"])
-        torch.testing.assert_close(a["context_pose"], b["context_pose"], atol=2e-3, rtol=0)
+        torch.testing.assert_close(a["context_pose"], b["context_pose"], atol=1e-4, rtol=0)
 
 
 def test_velodyne_camera_z_agrees_with_dense_depth(world, info):

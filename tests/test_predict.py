@@ -1,4 +1,4 @@
-"""Prediction on a real photograph that scikit-image ships, and on folders with an unreadable file."""
+"""Prediction on a real photograph that scikit-image ships, on a short video of it, and on unreadable files."""
 
 from __future__ import annotations
 
@@ -12,6 +12,8 @@ import torch
 from PIL import Image
 
 from run_helpers import train_one_step, write_tampered_checkpoint
+
+from superdepth.predict import VideoDecodeError, VideoReader, predict
 
 
 @pytest.fixture(scope="module")
@@ -27,6 +29,7 @@ def photos(tmp_path_factory) -> Path:
     Image.fromarray(data.chelsea()).save(folder / "chelsea.jpg", quality=95)
     Image.fromarray(data.astronaut()).save(folder / "astronaut.png")
     (folder / "broken.png").write_bytes(b"this is not a png")
+    (folder / "corrupt.mp4").write_bytes(np.random.default_rng(0).bytes(4096))  # a video suffix, random bytes
     return folder
 
 
@@ -49,6 +52,7 @@ def test_predict_on_photographs_writes_png_and_metric_depth(checkpoint, photos, 
     # The broken file is refused by name, the two photographs are still written, and the exit status says so.
     assert result.returncode == 1
     assert "broken.png" in result.stderr and "unreadable" in result.stderr
+    assert "corrupt.mp4" in result.stderr and "unreadable video" in result.stderr
     for name, shape in (("chelsea", (300, 451)), ("astronaut", (512, 512))):
         with Image.open(tmp_path / f"{name}_disp.png") as png:
             assert png.size == (shape[1], shape[0]) and png.mode == "RGB"
@@ -58,6 +62,7 @@ def test_predict_on_photographs_writes_png_and_metric_depth(checkpoint, photos, 
         header = (tmp_path / f"{name}.ply").read_bytes()[:200]
         assert header.startswith(b"ply\nformat binary_little_endian") and f"element vertex {shape[0] * shape[1]}".encode() in header
     assert not (tmp_path / "broken_disp.png").exists()
+    assert not (tmp_path / "corrupt").exists()
 
 
 def test_given_calibration_scales_depth_and_glob_input(checkpoint, photos, tmp_path):
@@ -80,3 +85,112 @@ def test_predict_refuses_a_tampered_checkpoint_without_running_it(photos, tmp_pa
     result = _cli(f"checkpoint={evil}", f"input={photos}", f"output_dir={tmp_path / 'out'}")
     assert result.returncode != 0 and "refused" in result.stderr
     assert not marker.exists()
+
+
+# --- video input -------------------------------------------------------------------------------------------
+
+CLIP_FRAMES, CLIP_HEIGHT, CLIP_WIDTH, CLIP_FPS = 5, 48, 64, 10
+
+
+def _write_clip(path: Path, faststart: bool = False) -> None:
+    """Five 64x48 frames of the cat, panned 6 px per frame, mpeg4 at 10 fps. ``faststart`` puts the index
+    first, so a truncated copy still opens and runs out of frames part-way."""
+    import av
+    from skimage import data
+
+    cat = data.chelsea()[::4, ::4]
+    options = {"movflags": "faststart"} if faststart else {}
+    with av.open(str(path), "w", options=options) as container:
+        stream = container.add_stream("mpeg4", rate=CLIP_FPS)
+        stream.width, stream.height, stream.pix_fmt = CLIP_WIDTH, CLIP_HEIGHT, "yuv420p"
+        for i in range(CLIP_FRAMES):
+            rgb = np.ascontiguousarray(cat[:CLIP_HEIGHT, 6 * i : 6 * i + CLIP_WIDTH])
+            container.mux(stream.encode(av.VideoFrame.from_ndarray(rgb, format="rgb24")))
+        container.mux(stream.encode(None))
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("video") / "clip.mp4"
+    _write_clip(path)
+    return path
+
+
+def _predict(checkpoint: Path, *overrides: str) -> dict:
+    """In-process ``superdepth-predict`` with the shipped configuration (a subprocess costs seconds of imports)."""
+    from hydra import compose, initialize_config_dir
+
+    from superdepth.config import CONF_DIR
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("predict", overrides=[f"checkpoint={checkpoint}", "progress_bar=false", *overrides])
+    return predict(cfg)
+
+
+def _frame_files(folder: Path) -> set[str]:
+    return {p.name for p in folder.iterdir()}
+
+
+def test_video_frames_are_predicted_into_a_subfolder_and_a_disparity_video(checkpoint, clip, tmp_path):
+    result = _predict(checkpoint, f"input={clip}", f"output_dir={tmp_path}", "batch_size=2", "video_out=true")
+    assert result["failed"] == {}
+    expected = {f"clip_{i:06d}{suffix}" for i in range(CLIP_FRAMES) for suffix in ("_disp.png", "_depth.npy")}
+    assert _frame_files(tmp_path / "clip") == expected  # batches of 2 over 5 frames: none lost, none doubled
+    for i in range(CLIP_FRAMES):
+        with Image.open(tmp_path / "clip" / f"clip_{i:06d}_disp.png") as png:
+            assert png.size == (CLIP_WIDTH, CLIP_HEIGHT) and png.mode == "RGB"
+        depth = np.load(tmp_path / "clip" / f"clip_{i:06d}_depth.npy")
+        assert depth.shape == (CLIP_HEIGHT, CLIP_WIDTH) and np.isfinite(depth).all() and (depth > 0).all()
+    with VideoReader(tmp_path / "clip_disp.mp4") as video:
+        assert video.frame_rate == CLIP_FPS and video.header_frames == CLIP_FRAMES
+        frames = [rgb for _, rgb in video]
+    assert len(frames) == CLIP_FRAMES and frames[0].shape == (CLIP_HEIGHT, CLIP_WIDTH, 3)
+    first_png = np.asarray(Image.open(tmp_path / "clip" / "clip_000000_disp.png"), dtype=np.float32)
+    assert np.abs(frames[0] - first_png).mean() < 12  # the video holds the colour-mapped disparity (lossy)
+
+
+def test_every_n_frames_labels_frames_by_their_index_in_the_video(checkpoint, clip, tmp_path):
+    # Frame 2, decoded here and saved losslessly, sits in the same folder as the clip: a mixed input.
+    with VideoReader(clip) as video:
+        decoded = dict(video)
+    assert sorted(decoded) == list(range(CLIP_FRAMES))
+    mixed = tmp_path / "mixed"
+    mixed.mkdir()
+    (mixed / "clip.mp4").write_bytes(clip.read_bytes())
+    Image.fromarray(decoded[2]).save(mixed / "frame2.png")
+    out = tmp_path / "out"
+    result = _predict(checkpoint, f"input={mixed}", f"output_dir={out}", "every_n_frames=2")
+    assert result["failed"] == {}
+    assert _frame_files(out / "clip") == {f"clip_{i:06d}{s}" for i in (0, 2, 4) for s in ("_disp.png", "_depth.npy")}
+    # The file named 000002 is the prediction for the video's third frame, not for the second one kept.
+    np.testing.assert_allclose(np.load(out / "clip" / "clip_000002_depth.npy"), np.load(out / "frame2_depth.npy"),
+                               rtol=1e-4)
+    capped = _predict(checkpoint, f"input={clip}", f"output_dir={tmp_path / 'capped'}", "every_n_frames=2",
+                      "max_frames=2")
+    assert capped["failed"] == {}
+    assert sorted(p.name for p in (tmp_path / "capped" / "clip").glob("*_disp.png")) == [
+        "clip_000000_disp.png", "clip_000002_disp.png"]
+
+
+def test_truncated_video_keeps_the_frames_before_it_stopped(checkpoint, tmp_path):
+    whole = tmp_path / "whole.mp4"
+    _write_clip(whole, faststart=True)
+    truncated = tmp_path / "cut.mp4"
+    truncated.write_bytes(whole.read_bytes()[: whole.stat().st_size * 2 // 3])
+    result = _predict(checkpoint, f"input={truncated}", f"output_dir={tmp_path / 'out'}")
+    reason = result["failed"][str(truncated)]
+    stopped_at = int(reason.split("stopped at frame ")[1].split(",")[0])
+    assert 0 < stopped_at < CLIP_FRAMES and "truncated" in reason
+    kept = {f"cut_{i:06d}{s}" for i in range(stopped_at) for s in ("_disp.png", "_depth.npy")}
+    assert _frame_files(tmp_path / "out" / "cut") == kept
+
+
+def test_video_reader_refuses_bad_files_and_arguments(clip, tmp_path):
+    noise = tmp_path / "noise.mp4"
+    noise.write_bytes(np.random.default_rng(1).bytes(2048))
+    with pytest.raises(VideoDecodeError, match="noise.mp4"):
+        VideoReader(noise)
+    with pytest.raises(ValueError, match="every_n_frames"):
+        VideoReader(clip, every_n_frames=0)
+    with VideoReader(clip, every_n_frames=3, max_frames=1) as video:
+        assert video.frame_count == 1 and [i for i, _ in video] == [0]

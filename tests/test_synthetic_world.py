@@ -19,6 +19,7 @@ from superdepth.data.synthetic import WorldError, ensure_world
 from superdepth.data.synthetic.cli import main as synth_main
 
 TINY = dict(drives=3, frames=4, width=160, height=48, seed=0, progress=False)
+ODOMETRY_TINY = {**TINY, "frames": 2, "odometry": True, "odometry_frames": 5}
 DATE = "2030_01_01"
 KITTI_FOCAL_AT_1242 = 721.5377
 BASELINE = 0.54
@@ -27,6 +28,11 @@ BASELINE = 0.54
 @pytest.fixture(scope="module")
 def world(tmp_path_factory) -> Path:
     return ensure_world(tmp_path_factory.mktemp("synthetic") / "world", **TINY)
+
+
+@pytest.fixture(scope="module")
+def odometry_world(tmp_path_factory) -> Path:
+    return ensure_world(tmp_path_factory.mktemp("synthetic") / "odometry_world", **ODOMETRY_TINY)
 
 
 def parse_calib(path: Path) -> dict[str, np.ndarray]:
@@ -191,8 +197,9 @@ def test_poses_file_chains_to_the_driven_path(world):
     for index, drive in enumerate(drives(world)):
         poses = read_poses(world / "odometry" / "poses" / f"{index:02d}.txt")
         np.testing.assert_allclose(poses[0], np.eye(4), atol=1e-9)
-        # Chaining the frame-to-frame motions reproduces the generator's trajectory (left camera).
-        truth = drive_path(0, index, 4) @ rig.vehicle_from_cam2
+        # Chaining the frame-to-frame motions reproduces the generator's trajectory of camera 0 (KITTI's poses
+        # are the rectified reference camera's, not the left colour camera's).
+        truth = drive_path(0, index, 4) @ rig.vehicle_from_cam0
         chained = [truth[0]]
         for k in range(1, len(poses)):
             chained.append(chained[-1] @ np.linalg.inv(poses[k - 1]) @ poses[k])
@@ -212,7 +219,10 @@ def temporal_reconstruction_ratio(world: Path, index: int, frame: int, motion_si
     # The files' principal point is 1-based (KITTI's convention, REFERENCE.md section 2); pixels here are 0-based.
     K = cam["P_rect_02"].reshape(3, 4)[:, :3] - np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
     drive = drives(world)[index]
-    poses = read_poses(world / "odometry" / "poses" / f"{index:02d}.txt")
+    # poses/XX.txt is camera 0's trajectory; camera 2 sits at t_2 = P_rect_02[0, 3] / fx along camera 0's x.
+    cam0_from_cam2 = np.eye(4)
+    cam0_from_cam2[0, 3] = -cam["P_rect_02"][3] / cam["P_rect_02"][0]
+    poses = read_poses(world / "odometry" / "poses" / f"{index:02d}.txt") @ cam0_from_cam2
     target = read_rgb(drive / "image_02" / "data" / f"{frame:010d}.png")
     source = read_rgb(drive / "image_02" / "data" / f"{frame + 1:010d}.png")
     depth = read_depth(drive / "proj_depth" / "groundtruth" / "image_02" / f"{frame:010d}.png")
@@ -283,8 +293,8 @@ def test_complete_world_with_a_deleted_file_is_repaired(world, tmp_path):
     assert lost.read_bytes() == (world / lost.relative_to(target)).read_bytes()
 
 
-def test_odometry_option_adds_long_drives(tmp_path):
-    root = ensure_world(tmp_path / "odo", **{**TINY, "frames": 2}, odometry=True, odometry_frames=5)
+def test_odometry_option_adds_long_drives(odometry_world):
+    root = odometry_world
     info = json.loads((root / "world.json").read_text())
     assert info["frames_per_drive"] == [2, 2, 2, 5, 5]
     for sequence in ("03", "04"):
@@ -295,6 +305,78 @@ def test_odometry_option_adds_long_drives(tmp_path):
     assert f"{DATE}/{DATE}_drive_0004_sync" not in split_drives
     with pytest.raises(WorldError, match="odometry"):
         ensure_world(root, **{**TINY, "frames": 2})
+
+
+def renderer_poses(drive: int, frames: int, camera: int) -> np.ndarray:
+    """(frames, 4, 4) the renderer's camera-`camera` poses of a drive (vehicle path @ camera mount, as render.py
+    places its cameras), in KITTI odometry's world frame: the drive's first camera-0 frame."""
+    from superdepth.data.synthetic.path import drive_path
+    from superdepth.data.synthetic.rig import make_rig
+
+    rig = make_rig(160, 48)
+    mount = {0: rig.vehicle_from_cam0, 2: rig.vehicle_from_cam2, 3: rig.vehicle_from_cam3}
+    vehicle = drive_path(0, drive, frames)
+    return np.linalg.inv(vehicle[0] @ rig.vehicle_from_cam0) @ vehicle @ mount[camera]
+
+
+def test_odometry_loader_returns_the_rendered_camera_trajectories(odometry_world):
+    """poses/XX.txt holds camera 0's poses (KITTI's convention), so the loader's calibration offsets turn it into
+    the exact trajectories of the rendered cameras; a file of camera 2's poses would be off by (R - I) t_2."""
+    from superdepth.data.kitti.odometry import OdometrySequence
+
+    frames_per_drive = json.loads((odometry_world / "world.json").read_text())["frames_per_drive"]
+    for drive, frames in enumerate(frames_per_drive):
+        sequence = OdometrySequence(odometry_world / "odometry", drive)
+        file_poses = read_poses(odometry_world / "odometry" / "poses" / f"{drive:02d}.txt")
+        np.testing.assert_array_equal(sequence.camera_poses(0), file_poses)
+        for camera in (0, 2, 3):
+            np.testing.assert_allclose(sequence.camera_poses(camera), renderer_poses(drive, frames, camera), atol=1e-9)
+        # The drives turn enough for the test to tell: camera 2's relative poses read as camera 0's (generator
+        # version 1.1) land 0.1-4 mm away, far outside the tolerance.
+        cam2 = renderer_poses(drive, frames, 2)
+        as_if_cam2_file = np.linalg.inv(cam2[0]) @ cam2 @ sequence.calibration.camera_to_cam0(2)
+        assert np.abs(as_if_cam2_file[:, :3, 3] - cam2[:, :3, 3]).max() > 1e-5
+
+
+def test_odometry_poses_agree_with_the_raw_oxts_chain(odometry_world):
+    """Relative camera-2 motion from poses/XX.txt + calib.txt equals that from OXTS + the raw calibration chain."""
+    from superdepth.data.kitti.odometry import OdometrySequence
+    from superdepth.data.kitti.raw import RawLayout
+
+    layout = RawLayout(odometry_world / "raw")
+    for drive in (3, 4):
+        odometry = OdometrySequence(odometry_world / "odometry", drive).camera_poses(2)
+        folder = f"{DATE}/{DATE}_drive_{drive + 1:04d}_sync"
+        raw = np.stack([layout.camera_to_world(folder, 2, k) for k in range(len(odometry))])
+        relative_odometry = np.linalg.inv(odometry[0]) @ odometry
+        relative_raw = np.linalg.inv(raw[0]) @ raw
+        np.testing.assert_allclose(relative_raw[:, :3, :3], relative_odometry[:, :3, :3], atol=1e-8)
+        # OXTS latitude / longitude carry 12 significant digits: ~1e-5 m; a camera-2 poses file is ~1e-3 m off here.
+        np.testing.assert_allclose(relative_raw[:, :3, 3], relative_odometry[:, :3, 3], atol=1e-4)
+
+
+def test_world_of_the_previous_generator_version_is_upgraded_in_place(world, tmp_path):
+    """A 1.1 world (same frames, camera 2's poses in poses/XX.txt) gets the new pose files without a re-render;
+    a world of any other version is rendered again from scratch."""
+    import shutil
+
+    from superdepth.data.synthetic import kitti_format
+
+    for version, rerendered in (("1.1", False), ("1.0", True)):
+        target = tmp_path / version
+        shutil.copytree(world, target)
+        info = json.loads((target / "world.json").read_text())
+        info["spec"]["generator_version"] = version
+        (target / "world.json").write_text(json.dumps(info))
+        for drive in range(3):
+            cam2 = renderer_poses(drive, 4, 2)
+            old_poses = kitti_format.poses_text(np.linalg.inv(cam2[0]) @ cam2)
+            (target / "odometry" / "poses" / f"{drive:02d}.txt").write_text(old_poses)
+        image = target / "raw" / DATE / f"{DATE}_drive_0001_sync" / "image_02" / "data" / "0000000000.png"
+        before = image.stat().st_ino
+        ensure_world(target, **TINY)
+        assert tree_digest(target) == tree_digest(world)
+        assert (image.stat().st_ino != before) == rerendered
 
 
 def test_oxts_positions_follow_the_poses(world):
@@ -318,11 +400,7 @@ def test_oxts_positions_follow_the_poses(world):
         chain = step @ chain
     rect = np.eye(4)
     rect[:3, :3] = cam["R_rect_00"].reshape(3, 3)
-    p2 = cam["P_rect_02"].reshape(3, 4)
-    cam2_from_cam0 = np.eye(4)
-    cam2_from_cam0[0, 3] = p2[0, 3] / p2[0, 0]
-    cam2_from_imu = cam2_from_cam0 @ rect @ chain
-    imu_poses = read_poses(world / "odometry" / "poses" / "00.txt") @ cam2_from_imu
+    imu_poses = read_poses(world / "odometry" / "poses" / "00.txt") @ rect @ chain  # the file is camera 0's
     pose_steps = np.linalg.norm(np.diff(imu_poses[:, :3, 3], axis=0), axis=1)
     np.testing.assert_allclose(oxts_steps, pose_steps, atol=2e-3)
 

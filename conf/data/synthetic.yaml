@@ -13,7 +13,10 @@ world:
   progress: true
   # Render processes; the output is byte-identical for any count.
   workers: 2
+  # Also render 2 long drives of odometry_frames frames (use data=synthetic_odometry for the pose stage: its
+  # folder name carries odometry_frames; this one's does not, and a world refuses a different value).
   odometry: false
+  odometry_frames: 1200
 world_root: ${oc.env:SUPERDEPTH_CACHE,${oc.env:HOME,.}/.cache/superdepth}/synthetic_v1/${.world.width}x${.world.height}_${.world.drives}x${.world.frames}_seed${.world.seed}_odometry-${.world.odometry}
 root: ${.world_root}/raw
 split_dir: ${.world_root}/splits/synthetic

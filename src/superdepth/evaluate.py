@@ -12,6 +12,12 @@ resolution; resized bilinearly to the GT) instead of a checkpoint, e.g. another 
 
 Writes ``<output_dir>/depth_metrics.json`` (metrics, protocol, counts) and ``depth_metrics.md`` (a table row).
 Checkpoints are read as data only (``weights_only=True``).
+
+``task=odometry`` (:func:`superdepth.evaluate_odometry.evaluate_odometry`) scores a pose-stage checkpoint, or
+``predictions=FOLDER`` of KITTI ``XX.txt`` poses files, on odometry sequences (``data=kitti_odometry`` or
+``data=synthetic_odometry``): per-sequence t_rel / r_rel (KITTI devkit, REFERENCE.md section 5) and ATE with
+train / test / overall averages (the paper's Table 2), into ``odometry_metrics.json``, ``odometry_table.md``,
+``trajectories/XX.txt`` and ``plots/XX.png``.
 """
 
 from __future__ import annotations
@@ -106,8 +112,20 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
 @hydra.main(config_path=str(CONF_DIR), config_name="eval", version_base="1.3")
 def _hydra_main(cfg: DictConfig) -> None:
     quiet_known_warnings()
+    if cfg.task == "odometry":
+        from superdepth.evaluate_odometry import evaluate_odometry
+
+        result = evaluate_odometry(cfg)
+        for key, average in result["averages"].items():
+            if average["sequences"]:
+                values = " ".join(
+                    f"{k} {'-' if average[k] is None else format(average[k], '.4f')}" for k in ("t_rel", "r_rel", "ate")
+                )
+                print(f"{key}: {values}  (sequences {', '.join(average['sequences'])})")
+        print(f"written: {Path(cfg.output_dir) / 'odometry_metrics.json'}")
+        return
     if cfg.task != "depth":
-        raise ValueError(f"evaluate: task={cfg.task!r} is not available yet; tasks: depth")
+        raise ValueError(f"evaluate: unknown task={cfg.task!r}; tasks: depth, odometry")
     result = evaluate_depth(cfg)
     metrics = result["metrics"]
     print(" ".join(f"{k} {metrics[k]:.4f}" for k in METRIC_KEYS) + f"  ({int(metrics['num_images'])} images)")

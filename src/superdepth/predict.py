@@ -1,8 +1,8 @@
-"""Run a trained model on your own images: ``python -m superdepth.predict checkpoint=PATH input=IMAGES``.
+"""Run a trained model on your own images and videos: ``python -m superdepth.predict checkpoint=PATH input=...``.
 
-Console script ``superdepth-predict``; configuration ``conf/predict.yaml``. ``input`` is an image file, a
-folder (its images, sorted), or a glob pattern (``'photos/*.jpg'``). For each image ``<name>`` it writes into
-``output_dir``:
+Console script ``superdepth-predict``; configuration ``conf/predict.yaml``. ``input`` is an image or video file,
+a folder (its images and videos, sorted), or a glob pattern (``'photos/*.jpg'``). For each image ``<name>`` it
+writes into ``output_dir``:
 
 - ``<name>_disp.png``: the disparity, colour-mapped (magma; per-image range, or ``disp_range=[lo,hi]`` as a
   fraction of width for comparable colours), at the input image's size;
@@ -11,19 +11,34 @@ folder (its images, sorted), or a glob pattern (``'photos/*.jpg'``). For each im
   ``baseline_m=``; since disparity is a fraction of width, depth = (f / W) B / d at any size;
 - ``<name>.ply`` with ``point_cloud=true``: the coloured point cloud (principal point at the image centre).
 
-Images are resized to the checkpoint's training resolution and processed in batches (``batch_size``), on the
-GPU when available (``device=``). An unreadable input is reported with its path and skipped; the others are
-still written, and the exit status is non-zero if any input failed. Checkpoints are read as data only.
+A video (``.mp4 .avi .mov .mkv .webm``, or any other file FFmpeg opens when named explicitly) is decoded
+lazily with PyAV, one frame at a time, and its frames are predicted like images: frame ``i`` of ``<video>``
+gives ``<video>/<video>_<i:06d>_disp.png`` (and ``_depth.npy``, ``.ply``) in a subfolder of ``output_dir``,
+since one clip makes thousands of files; ``i`` counts the video's frames from 0. ``every_n_frames`` keeps every
+n-th frame, ``max_frames`` caps how many are predicted per video, and ``video_out=true`` also encodes the
+colour-mapped disparity as ``<video>_disp.mp4`` (h264, else mpeg4) at the source frame rate divided by
+``every_n_frames``, so it plays in real time.
+
+Images are resized to the checkpoint's training resolution and processed in batches (``batch_size``; frames of
+several inputs share a batch), on the GPU when available (``device=``). An unreadable input is reported with its
+path and skipped; the others are still written, and the exit status is non-zero if any input failed. A video
+that stops decoding part-way (a corrupt packet, or fewer frames than its container announces: a truncated file)
+keeps the frames already written and is reported with the frame it stopped at. Checkpoints are read as data only.
 """
 
 from __future__ import annotations
 
 import glob
 import logging
+import math
 import sys
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
+import av
 import hydra
 import numpy as np
 import torch
@@ -33,24 +48,36 @@ from PIL import Image
 
 from superdepth.config import CONF_DIR, quiet_known_warnings
 
-__all__ = ["collect_inputs", "main", "predict", "write_ply"]
+__all__ = [
+    "DisparityVideoWriter",
+    "VideoDecodeError",
+    "VideoReader",
+    "collect_inputs",
+    "main",
+    "predict",
+    "write_ply",
+]
 
 log = logging.getLogger(__name__)
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm"}
+VIDEO_SUFFIXES = {".mp4", ".avi", ".mov", ".mkv", ".webm"}
+
+# What PyAV raises for undecodable data (FFmpegError and its subclasses), and OSError for a file that vanishes.
+_AV_ERRORS = (av.error.FFmpegError, OSError)
 
 
 def collect_inputs(spec: str) -> list[Path]:
-    """The image files that ``spec`` (a file, a folder, or a glob pattern) names, sorted."""
+    """The image and video files that ``spec`` (a file, a folder, or a glob pattern) names, sorted."""
     path = Path(spec).expanduser()
     if path.is_dir():
-        files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES | VIDEO_SUFFIXES)
     elif path.is_file():
         files = [path]
     else:
         files = sorted(Path(p) for p in glob.glob(str(path)) if Path(p).is_file())
     if not files:
-        raise FileNotFoundError(f"input={spec}: no image file, folder with images, or glob match")
+        raise FileNotFoundError(f"input={spec}: no image or video file, folder with images or videos, or glob match")
     return files
 
 
@@ -78,14 +105,243 @@ def write_ply(path: Path, depth: np.ndarray, colours: np.ndarray, focal_px: floa
         f.write(vertices.tobytes())
 
 
+def _check_frame_selection(every_n_frames: Any, max_frames: Any) -> None:
+    def is_count(value: Any) -> bool:
+        return isinstance(value, int) and not isinstance(value, bool) and value >= 1
+
+    if not is_count(every_n_frames):
+        raise ValueError(f"every_n_frames must be an integer >= 1, got {every_n_frames!r}")
+    if max_frames is not None and not is_count(max_frames):
+        raise ValueError(f"max_frames must be null or an integer >= 1, got {max_frames!r}")
+
+
+class VideoDecodeError(OSError):
+    """A video could not be opened or stopped decoding; ``frame_index`` is the first frame not decoded."""
+
+    def __init__(self, message: str, frame_index: int) -> None:
+        super().__init__(message)
+        self.frame_index = frame_index
+
+
+class VideoReader:
+    """Lazy RGB frames of a video file's first video stream, decoded by PyAV (FFmpeg) one at a time.
+
+    Iterating yields ``(frame_index, rgb)``: the frame's number in the video counted from 0, and its pixels
+    (H, W, 3) uint8, for every ``every_n_frames``-th frame, at most ``max_frames`` of them. Only the frame being
+    converted is held in memory; iterate once. Opening an unreadable file, a decoding error, or a stream that
+    ends before the frame count its container announces (a truncated file) raise :class:`VideoDecodeError`
+    naming the file.
+    """
+
+    def __init__(self, path: str | Path, every_n_frames: int = 1, max_frames: int | None = None) -> None:
+        _check_frame_selection(every_n_frames, max_frames)
+        self.path = Path(path)
+        self.every_n_frames = every_n_frames
+        self.max_frames = max_frames
+        try:
+            self._container = av.open(str(self.path))
+        except _AV_ERRORS as error:
+            raise VideoDecodeError(f"cannot open video {self.path}: {error}", 0) from error
+        if not self._container.streams.video:
+            self._container.close()
+            raise VideoDecodeError(f"cannot open video {self.path}: it has no video stream", 0)
+        self._stream = self._container.streams.video[0]
+        self._stream.thread_type = "AUTO"  # frame-parallel decoding; frames still come out in order
+        # 0 when the container does not record it (Matroska/WebM, streams).
+        self.header_frames: int | None = int(self._stream.frames) or None
+        rate = self._stream.average_rate or self._stream.guessed_rate
+        self.frame_rate: Fraction | None = Fraction(rate) if rate else None
+
+    @property
+    def frame_count(self) -> int | None:
+        """How many frames iteration will yield if the video is intact; ``None`` when the container does not say."""
+        if self.header_frames is None:
+            return None
+        count = math.ceil(self.header_frames / self.every_n_frames)
+        return count if self.max_frames is None else min(count, self.max_frames)
+
+    def __iter__(self) -> Iterator[tuple[int, np.ndarray]]:
+        index, kept = 0, 0
+        try:
+            for frame in self._container.decode(self._stream):
+                if index % self.every_n_frames == 0:
+                    yield index, frame.to_ndarray(format="rgb24")
+                    kept += 1
+                    if self.max_frames is not None and kept >= self.max_frames:
+                        return
+                index += 1
+        except _AV_ERRORS as error:
+            raise VideoDecodeError(f"{self.path}: decoding stopped at frame {index}: {error}", index) from error
+        if self.header_frames is not None and index < self.header_frames:
+            raise VideoDecodeError(
+                f"{self.path}: decoding stopped at frame {index} of the {self.header_frames} its container "
+                "announces (truncated file?)", index)
+
+    def close(self) -> None:
+        self._container.close()
+
+    def __enter__(self) -> VideoReader:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+
+class DisparityVideoWriter:
+    """Encode colour-mapped frames (H, W, 3) uint8 into ``path`` at ``frame_rate`` (frames per second).
+
+    h264 when this FFmpeg build can encode it, else mpeg4; both need an even frame size, so frames are scaled
+    to ``width`` x ``height`` rounded down to even (at most one pixel off).
+    """
+
+    def __init__(self, path: str | Path, frame_rate: Fraction, width: int, height: int) -> None:
+        self.path = Path(path)
+        self._container = av.open(str(self.path), "w")
+        # mpeg4 refuses time bases with denominators above 2**16 - 1.
+        rate = Fraction(frame_rate).limit_denominator(65535)
+        try:
+            self._stream = self._container.add_stream("h264", rate=rate)
+        except ValueError:  # UnknownCodecError: a build of FFmpeg without an h264 encoder
+            self._stream = self._container.add_stream("mpeg4", rate=rate)
+        self._stream.width, self._stream.height = max(2, width - width % 2), max(2, height - height % 2)
+        self._stream.pix_fmt = "yuv420p"
+
+    def write(self, rgb: np.ndarray) -> None:
+        frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24")
+        frame = frame.reformat(width=self._stream.width, height=self._stream.height, format="yuv420p")
+        self._container.mux(self._stream.encode(frame))
+
+    def close(self) -> None:
+        self._container.mux(self._stream.encode(None))  # flush the frames the encoder still holds
+        self._container.close()
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """One picture to predict: ``rgb`` (H, W, 3) uint8, written as ``<stem>_disp.png`` (and depth, PLY).
+
+    ``source`` is the image or video file; ``video_rate`` the frame rate of the written frame sequence
+    (frames per second), ``None`` for an image or a video whose rate is unknown.
+    """
+
+    source: Path
+    stem: Path
+    rgb: np.ndarray
+    is_video_frame: bool
+    video_rate: Fraction | None = None
+
+
+def _open_input(path: Path, every_n_frames: int, max_frames: int | None) -> np.ndarray | VideoReader:
+    """An image's pixels (H, W, 3) uint8, or an open :class:`VideoReader`; ``OSError`` saying why otherwise.
+
+    A file with neither an image nor a video suffix (named explicitly, or matched by a glob) is tried as an
+    image first, then as a video.
+    """
+    from superdepth.data.kitti.frames import read_rgb_image
+
+    suffix = path.suffix.lower()
+    if suffix in VIDEO_SUFFIXES:
+        try:
+            return VideoReader(path, every_n_frames, max_frames)
+        except VideoDecodeError as error:
+            raise OSError(f"unreadable video ({error})") from error
+    try:
+        return np.array(read_rgb_image(path), dtype=np.uint8)  # a writable copy: torch.from_numpy warns otherwise
+    except OSError as image_error:  # read_rgb_image raises OSError, naming the file, for anything undecodable
+        if suffix in IMAGE_SUFFIXES:
+            raise OSError(f"unreadable image ({image_error})") from image_error
+        try:
+            return VideoReader(path, every_n_frames, max_frames)
+        except VideoDecodeError as video_error:
+            raise OSError(f"unreadable: neither an image ({image_error}) nor a video ({video_error})") from None
+
+
+def _video_frames(reader: VideoReader, output_dir: Path, failed: dict[str, str], progress: Any) -> Iterator[_Frame]:
+    """The frames of an open video, written into ``output_dir/<video stem>/``; closes the reader."""
+    path = reader.path
+    folder = output_dir / path.stem
+    folder.mkdir(parents=True, exist_ok=True)
+    rate = reader.frame_rate / reader.every_n_frames if reader.frame_rate else None
+    task = progress.add_task(f"{path.name} frames", total=reader.frame_count)
+    kept = 0
+    try:
+        with reader:
+            for index, rgb in reader:
+                yield _Frame(path, folder / f"{path.stem}_{index:06d}", rgb, True, rate)
+                kept += 1
+                progress.advance(task)
+    except VideoDecodeError as error:
+        reason = f"video stopped at frame {error.frame_index}, {kept} frames before it written ({error})"
+        failed[str(path)] = reason
+        log.error("%s: %s", path, reason)
+    finally:
+        progress.remove_task(task)
+
+
+def _frames(files: list[Path], output_dir: Path, every_n_frames: int, max_frames: int | None,
+            failed: dict[str, str], progress: Any) -> Iterator[_Frame]:
+    """Every picture to predict, images and video frames in input order; failures go into ``failed``."""
+    inputs_task = progress.add_task("inputs", total=len(files))
+    for path in files:
+        try:
+            opened = _open_input(path, every_n_frames, max_frames)
+        except OSError as error:
+            failed[str(path)] = str(error)
+            log.error("%s: skipped, %s", path, error)
+        else:
+            if isinstance(opened, VideoReader):
+                yield from _video_frames(opened, output_dir, failed, progress)
+            else:
+                yield _Frame(path, output_dir / path.stem, opened, False)
+        progress.advance(inputs_task)
+
+
+def _batched(frames: Iterable[_Frame], batch_size: int) -> Iterator[list[_Frame]]:
+    batch: list[_Frame] = []
+    for frame in frames:
+        batch.append(frame)
+        if len(batch) == batch_size:
+            yield batch
+            batch = []
+    if batch:
+        yield batch
+
+
+class _VideoOutputs:
+    """The ``<video>_disp.mp4`` being written; a video's frames arrive consecutively, so one is open at a time."""
+
+    def __init__(self, output_dir: Path) -> None:
+        self._output_dir = output_dir
+        self._source: Path | None = None
+        self._writer: DisparityVideoWriter | None = None
+        self.written: list[str] = []
+
+    def write(self, frame: _Frame, colours: np.ndarray) -> None:
+        if frame.source != self._source:
+            self.close()
+            self._source = frame.source
+            path = self._output_dir / f"{frame.source.stem}_disp.mp4"
+            # 25 fps when the container records no rate: the commonest default, and any rate plays.
+            rate = frame.video_rate or Fraction(25)
+            self._writer = DisparityVideoWriter(path, rate, colours.shape[1], colours.shape[0])
+            self.written.append(str(path))
+        self._writer.write(colours)
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+        self._source, self._writer = None, None
+
+
 def predict(cfg: DictConfig) -> dict[str, Any]:
     """Predict every input; returns ``{"written": [...], "failed": {path: reason}}``."""
-    from rich.progress import track
+    from rich.progress import Progress
 
     from superdepth import viz
     from superdepth.checkpoint import load_module
-    from superdepth.data.kitti.frames import read_rgb_image
 
+    every_n_frames, max_frames = cfg.every_n_frames, cfg.max_frames
+    _check_frame_selection(every_n_frames, max_frames)  # before the model loads, not at the first video
     device = torch.device(cfg.device or ("cuda" if torch.cuda.is_available() else "cpu"))
     module, run_cfg = load_module(cfg.checkpoint, map_location=device)
     module.eval_post_process = bool(cfg.post_process)
@@ -94,44 +350,47 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
     if cfg.baseline_m is not None:
         calibration[1] = float(cfg.baseline_m)
     focal_given = cfg.focal_px is not None
+    vmin, vmax = (None, None) if cfg.disp_range is None else (float(cfg.disp_range[0]), float(cfg.disp_range[1]))
     files = collect_inputs(str(cfg.input))
     output_dir = Path(cfg.output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
     written: list[str] = []
     failed: dict[str, str] = {}
-    batch_size = int(cfg.batch_size)
-    for start in track(range(0, len(files), batch_size), description="predicting", disable=not cfg.progress_bar):
-        images, tensors = [], []
-        for path in files[start : start + batch_size]:
-            try:
-                rgb = np.asarray(read_rgb_image(path), dtype=np.uint8)
-            except OSError as err:  # read_rgb_image raises OSError, naming the file, for anything undecodable
-                failed[str(path)] = f"unreadable image ({err})"
-                log.error("%s: unreadable image, skipped (%s)", path, err)
-                continue
-            images.append((path, rgb))
-            tensor = torch.from_numpy(rgb).permute(2, 0, 1).float().div(255.0)[None]
-            tensors.append(F.interpolate(tensor, size=(height, width), mode="bilinear", align_corners=False))
-        if not images:
-            continue
-        with torch.no_grad():
-            disparity = module.predict_disparity(torch.cat(tensors).to(device)).float().cpu()
-        for (path, rgb), disp in zip(images, disparity):
-            h, w = rgb.shape[:2]
-            disp_full = F.interpolate(disp[None], size=(h, w), mode="bilinear", align_corners=False)[0, 0].numpy()
-            stem = output_dir / path.stem
-            vmin, vmax = (None, None) if cfg.disp_range is None else (float(cfg.disp_range[0]), float(cfg.disp_range[1]))
-            Image.fromarray(viz.colorize(disp_full, cmap=cfg.colormap, vmin=vmin, vmax=vmax)).save(f"{stem}_disp.png")
-            written.append(f"{stem}_disp.png")
-            focal_over_width = float(cfg.focal_px) / w if focal_given else calibration[0]
-            if focal_over_width > 0 and calibration[1] > 0:
-                depth = (focal_over_width * calibration[1] / np.maximum(disp_full, 1e-6)).astype(np.float32)
-                np.save(f"{stem}_depth.npy", depth)
-                written.append(f"{stem}_depth.npy")
-                if cfg.point_cloud:
-                    write_ply(Path(f"{stem}.ply"), depth, rgb, focal_over_width * w)
-                    written.append(f"{stem}.ply")
-    if not any(p.endswith("_depth.npy") for p in written) and images:
+    predicted = 0
+    videos = _VideoOutputs(output_dir)
+    with Progress(disable=not cfg.progress_bar) as progress:
+        try:
+            frames = _frames(files, output_dir, every_n_frames, max_frames, failed, progress)
+            for batch in _batched(frames, int(cfg.batch_size)):
+                tensors = [
+                    F.interpolate(torch.from_numpy(frame.rgb).permute(2, 0, 1).float().div(255.0)[None],
+                                  size=(height, width), mode="bilinear", align_corners=False)
+                    for frame in batch
+                ]
+                with torch.no_grad():
+                    disparity = module.predict_disparity(torch.cat(tensors).to(device)).float().cpu()
+                for frame, disp in zip(batch, disparity):
+                    h, w = frame.rgb.shape[:2]
+                    disp_full = F.interpolate(disp[None], size=(h, w), mode="bilinear",
+                                              align_corners=False)[0, 0].numpy()
+                    colours = viz.colorize(disp_full, cmap=cfg.colormap, vmin=vmin, vmax=vmax)
+                    Image.fromarray(colours).save(f"{frame.stem}_disp.png")
+                    written.append(f"{frame.stem}_disp.png")
+                    if frame.is_video_frame and cfg.video_out:
+                        videos.write(frame, colours)
+                    focal_over_width = float(cfg.focal_px) / w if focal_given else calibration[0]
+                    if focal_over_width > 0 and calibration[1] > 0:
+                        depth = (focal_over_width * calibration[1] / np.maximum(disp_full, 1e-6)).astype(np.float32)
+                        np.save(f"{frame.stem}_depth.npy", depth)
+                        written.append(f"{frame.stem}_depth.npy")
+                        if cfg.point_cloud:
+                            write_ply(Path(f"{frame.stem}.ply"), depth, frame.rgb, focal_over_width * w)
+                            written.append(f"{frame.stem}.ply")
+                predicted += len(batch)
+        finally:
+            videos.close()
+    written.extend(videos.written)
+    if predicted and not any(p.endswith("_depth.npy") for p in written):
         log.warning("no depth written: the checkpoint has no training calibration; give focal_px= and baseline_m=")
     return {"written": written, "failed": failed}
 

@@ -64,16 +64,22 @@ def print_run_summary(result: Mapping[str, Any], run_dir: Path) -> None:
     from rich.table import Table
 
     console = Console()
-    table = Table(title="Test metrics (Eigen protocol)")
-    table.add_column("")
-    for key in METRIC_KEYS:
-        table.add_column(key, justify="right")
-    rows = {"model": result.get("test") or {}}
-    if result.get("constant_depth_baseline"):
-        rows["constant"] = result["constant_depth_baseline"]  # the best constant depth (metrics.json)
-    for name, values in rows.items():
-        table.add_row(name, *[f"{values[k]:.4f}" if k in values else "-" for k in METRIC_KEYS])
-    console.print(table)
+    if not result.get("test"):
+        console.print("no depth test: the data has no depth ground truth (odometry layout); score the pose net "
+                      f"with superdepth-eval task=odometry checkpoint={result.get('checkpoint')}")
+        table = None
+    else:
+        table = Table(title="Test metrics (Eigen protocol)")
+    if table is not None:
+        table.add_column("")
+        for key in METRIC_KEYS:
+            table.add_column(key, justify="right")
+        rows = {"model": result["test"]}
+        if result.get("constant_depth_baseline"):
+            rows["constant"] = result["constant_depth_baseline"]  # the best constant depth (metrics.json)
+        for name, values in rows.items():
+            table.add_row(name, *[f"{values[k]:.4f}" if k in values else "-" for k in METRIC_KEYS])
+        console.print(table)
     console.print(f"run dir      {run_dir}")
     console.print(f"checkpoint   {result.get('checkpoint')}")
     console.print(f"metrics      {run_dir / 'metrics.json'}")

@@ -130,11 +130,9 @@ class SuperDepthModule(pl.LightningModule):
         return self(image)[0]
 
     # ------------------------------------------------------------------ training
-    def training_step(self, batch: Mapping[str, Any], batch_idx: int) -> torch.Tensor | None:
+    def objective(self, batch: Mapping[str, Any]) -> tuple[torch.Tensor, dict[str, torch.Tensor], list[torch.Tensor]]:
+        """The stage's self-supervised loss of a batch: (loss, named terms, disparity pyramid)."""
         image, source = batch["image"], batch["stereo"]
-        if not bool(self.calibration.any()):
-            focal_over_width = batch["K"][0, 0, 0].float() / image.shape[-1]
-            self.calibration.copy_(torch.stack([focal_over_width, batch["baseline"][0].float()]))
         disparities = self(image)
         loss, terms = self.stereo_loss(disparities, image, source)
         terms = {f"stereo/{k}": v for k, v in terms.items()}
@@ -142,6 +140,14 @@ class SuperDepthModule(pl.LightningModule):
             pose_loss, pose_terms = self._pose_loss(batch, disparities[0])
             loss = loss + pose_loss
             terms.update({f"pose/{k}": v for k, v in pose_terms.items()})
+        return loss, terms, disparities
+
+    def training_step(self, batch: Mapping[str, Any], batch_idx: int) -> torch.Tensor | None:
+        image, source = batch["image"], batch["stereo"]
+        if not bool(self.calibration.any()):
+            focal_over_width = batch["K"][0, 0, 0].float() / image.shape[-1]
+            self.calibration.copy_(torch.stack([focal_over_width, batch["baseline"][0].float()]))
+        loss, terms, disparities = self.objective(batch)
         if not torch.isfinite(loss):
             return self._handle_nonfinite({"loss": loss.detach(), **terms})
         batch_size = image.shape[0]
@@ -204,9 +210,17 @@ class SuperDepthModule(pl.LightningModule):
             metric.update(depth, gt)
 
     def validation_step(self, batch: Mapping[str, Any], batch_idx: int) -> None:
-        self.update_depth_metrics(self.val_metrics, batch)
+        if "gt_depth" in batch:
+            self.update_depth_metrics(self.val_metrics, batch)
+            return
+        # Without depth ground truth (KITTI odometry, the synthetic odometry sequences) the validation
+        # score is the stage's own self-supervised loss on the held-out frames: `val/loss`, lower is better.
+        loss, _, _ = self.objective(batch)
+        self.log("val/loss", loss.detach().float(), batch_size=batch["image"].shape[0], sync_dist=True)
 
     def on_validation_epoch_end(self) -> None:
+        if self.val_metrics.update_count == 0:  # `val/loss` batches only
+            return
         values = self.val_metrics.compute()
         self.log_dict({f"val/{k}": float(v) for k, v in values.items()}, sync_dist=False)
         self.val_metrics.reset()

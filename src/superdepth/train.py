@@ -3,7 +3,8 @@
 Seeds, instantiates the DataModule and the SuperDepthModule from ``conf/train.yaml``, fits, tests the best
 checkpoint, and writes into the Hydra run dir:
 
-- ``checkpoints/last.ckpt`` and ``checkpoints/best-*.ckpt`` (best by ``val/abs_rel``),
+- ``checkpoints/last.ckpt`` and ``checkpoints/best-*.ckpt`` (best by ``val/abs_rel``; by the self-supervised
+  ``val/loss`` where validation has no depth ground truth, e.g. the pose stage on KITTI odometry),
 - ``metrics.json``: final test metrics, a constant-depth baseline on the same split, and a config summary,
 - ``tensorboard/``: scalars and image panels,
 - ``.hydra/``: the composed config, so the run can be reproduced.
@@ -67,10 +68,13 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
         loaded = initialise_from_checkpoint(module, cfg.init_from)
         log.info("init_from=%s: loaded %d weight tensors", cfg.init_from, len(loaded))
 
+    # Model selection by the depth error where validation has depth ground truth, else by the
+    # self-supervised loss on the validation frames (odometry layout: the pose stage on KITTI odometry).
+    has_depth_gt = bool(getattr(datamodule, "has_depth_gt", True))
     checkpoint = ModelCheckpoint(
         dirpath=ckpt_dir,
         filename="best-{epoch:03d}-{step:06d}",
-        monitor="val/abs_rel",
+        monitor="val/abs_rel" if has_depth_gt else "val/loss",
         mode="min",
         save_top_k=1,
         auto_insert_metric_name=False,
@@ -108,11 +112,17 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
 
     best = checkpoint.best_model_path or None
     tested_ckpt = best if best and Path(best).is_file() else None
-    test_results = trainer.test(module, datamodule=datamodule, ckpt_path=tested_ckpt, weights_only=True, verbose=False)
-    test_metrics = {k.removeprefix("test/"): float(v) for k, v in (test_results[0] if test_results else {}).items()}
+    test_metrics: dict[str, float] = {}
+    if has_depth_gt:
+        test_results = trainer.test(module, datamodule=datamodule, ckpt_path=tested_ckpt, weights_only=True, verbose=False)
+        test_metrics = {k.removeprefix("test/"): float(v) for k, v in (test_results[0] if test_results else {}).items()}
+    else:
+        log.info("no depth ground truth in data (layout %s): depth test skipped; score the pose net with "
+                 "superdepth-eval task=odometry checkpoint=%s", getattr(datamodule, "layout", "?"),
+                 tested_ckpt or ckpt_dir / "last.ckpt")
 
     baseline = None
-    if cfg.report_baseline and trainer.is_global_zero:
+    if cfg.report_baseline and has_depth_gt and trainer.is_global_zero:
         baseline = constant_depth_baseline(datamodule, cfg.model.metrics)
     result: dict[str, Any] = {
         "test": test_metrics,

@@ -202,6 +202,11 @@ class KittiDataModule(LightningDataModule):
         self.datasets: dict[str, Dataset] = {}
         self._resume_batches = 0
 
+    @property
+    def has_depth_gt(self) -> bool:
+        """Whether validation and test samples carry ``gt_depth`` (the odometry layout never does)."""
+        return self.layout != "odometry" and self.gt is not None
+
     # Preparation and datasets.
     def prepare_data(self) -> None:
         """Render the synthetic world on first use (rank 0 only); for KITTI, check that the root exists."""

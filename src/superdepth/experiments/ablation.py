@@ -21,6 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from superdepth.experiments.cli import (
     add_common_arguments,
+    apply_eval_overrides,
     configure_logging,
     load_table_config,
     merge_overrides,
@@ -132,8 +133,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     cfg = load_table_config("ablation", args, ("data", "resolution", "trainer", "schedule", "runs_dir", "output"))
     started = time.perf_counter()
     try:
+        args.overrides = apply_eval_overrides(cfg, args.overrides)
         rows = ablation_runs(cfg, args.overrides, dry_run=args.dry_run, progress=not args.no_progress)
-    except RunFailedError as error:
+    except (RunFailedError, ValueError) as error:
         log.error("ablation table: %s", error)
         return 1
     if args.dry_run:

@@ -14,6 +14,7 @@ from superdepth.config import CONF_DIR
 
 __all__ = [
     "add_common_arguments",
+    "apply_eval_overrides",
     "configure_logging",
     "load_table_config",
     "merge_overrides",
@@ -36,7 +37,8 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dry-run", action="store_true", help="print the training commands, train nothing")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars (logs, CI)")
     parser.add_argument("overrides", nargs="*", metavar="KEY=VALUE",
-                        help="Hydra overrides added to every training run (they win over the driver's own)")
+                        help="Hydra overrides added to every training run (they win over the driver's own); "
+                             "eval.KEY=VALUE changes the evaluation protocol instead (e.g. eval.post_process=true)")
 
 
 def load_table_config(name: str, args: argparse.Namespace, keys: Sequence[str]) -> DictConfig:
@@ -68,6 +70,19 @@ def merge_overrides(*lists: Sequence[str]) -> list[str]:
                 raise ValueError(f"override {override!r} is not KEY=VALUE")
             merged[override_key(override)] = override
     return list(merged.values())
+
+
+def apply_eval_overrides(cfg: DictConfig, overrides: Sequence[str]) -> list[str]:
+    """Move the ``eval.KEY=VALUE`` overrides into ``cfg.evaluation`` (keys it has only); returns the others."""
+    training = [o for o in overrides if not o.startswith("eval.")]
+    protocol = [o.removeprefix("eval.") for o in overrides if o.startswith("eval.")]
+    if protocol:
+        updates = OmegaConf.from_dotlist(protocol)
+        unknown = sorted(set(updates) - set(cfg.evaluation))
+        if unknown:
+            raise ValueError(f"eval.{unknown[0]}: not a key of the evaluation protocol; keys: {sorted(cfg.evaluation)}")
+        cfg.evaluation = OmegaConf.merge(cfg.evaluation, updates)
+    return training
 
 
 def schedule_overrides(schedule: str, trainer: str, stage: str) -> list[str]:

@@ -8,7 +8,8 @@ Layout under root:
       velodyne_points/data/%010d.bin, oxts/data/%010d.txt,
       proj_depth/groundtruth/image_02|image_03/%010d.png (dense camera z * 256, uint16)
   splits/synthetic/{train,val,test}_files.txt
-  odometry/sequences/XX/{image_2,image_3,velodyne}/%06d.*, calib.txt, times.txt; odometry/poses/XX.txt
+  odometry/sequences/XX/{image_2,image_3,velodyne}/%06d.*, calib.txt, times.txt;
+  odometry/poses/XX.txt                       rectified camera 0 to the first frame's camera 0, as in KITTI
 """
 
 from __future__ import annotations
@@ -26,7 +27,12 @@ from .path import FRAME_RATE_HZ, drive_path
 from .render import MAX_DEPTH_M, DriveScene, SensorModel, render_frame
 from .rig import Rig, make_rig
 
-GENERATOR_VERSION = "1.1"  # 1.1: calibration files in KITTI's 1-based pixel convention
+# 1.1: calibration files in KITTI's 1-based pixel convention; 1.2: poses/XX.txt hold camera 0's poses (1.1 wrote
+# camera 2's there).
+GENERATOR_VERSION = "1.2"
+# Versions whose frames, calibration and splits are byte-identical to this version's: a world of one of them is
+# upgraded by rewriting its odometry files only, not re-rendered.
+SAME_FRAMES_VERSIONS = ("1.1",)
 DATE = "2030_01_01"  # a date no real KITTI recording has
 SPLIT_NAME = "synthetic"
 WORLD_FILE = "world.json"
@@ -110,14 +116,21 @@ def drive_name(drive: int) -> str:
     return f"{DATE}_drive_{drive + 1:04d}_sync"
 
 
-def camera_poses(seed: int, drive: int, frames: int, rig: Rig) -> np.ndarray:
-    """Left colour camera (image_02) to world poses (frames, 4, 4), world = z-up city frame."""
-    return drive_path(seed, drive, frames) @ rig.vehicle_from_cam2
+def camera_poses(seed: int, drive: int, frames: int, rig: Rig, camera: int = 2) -> np.ndarray:
+    """Rectified camera `camera` (0, 2 or 3) to world poses (frames, 4, 4), world = z-up city frame.
+    The renderer's images are camera 2's (image_02) and camera 3's (image_03)."""
+    vehicle_from_camera = {0: rig.vehicle_from_cam0, 2: rig.vehicle_from_cam2, 3: rig.vehicle_from_cam3}
+    if isinstance(camera, bool) or camera not in vehicle_from_camera:
+        raise ValueError(f"camera must be 0, 2 or 3, got {camera!r}")
+    return drive_path(seed, drive, frames) @ vehicle_from_camera[camera]
 
 
 def odometry_poses(seed: int, drive: int, frames: int, rig: Rig) -> np.ndarray:
-    """KITTI odometry poses (frames, 4, 4): left camera to the first left camera frame."""
-    poses = camera_poses(seed, drive, frames, rig)
+    """KITTI odometry poses (frames, 4, 4), as poses/XX.txt holds them: rectified camera 0 to the first
+    frame's camera 0. Equals C @ P2_rel(t) @ C^-1 with P2_rel camera 2's poses relative to its first and
+    C = inv(vehicle_from_cam0) @ vehicle_from_cam2 (camera 2 to camera 0, the offset P_rect_02 encodes),
+    so a reader that appends the calibration's camera-2 offset gets camera 2's trajectory exactly."""
+    poses = camera_poses(seed, drive, frames, rig, camera=0)
     return np.linalg.inv(poses[0]) @ poses
 
 
@@ -168,6 +181,8 @@ def _write_world_file(root: Path, spec: WorldSpec, complete: bool) -> None:
         "principal_point_convention": "calibration files in KITTI's 1-based pixel coordinates (principal point "
         "+1 px): a lidar point projected with P_rect_02 lands on the rendered pixel round(u) - 1, round(v) - 1, as "
         "the standard tools assume; rendered images and depth use 0-based pixel centres",
+        "odometry_poses": "odometry/poses/XX.txt: rectified camera 0 to the first frame's camera 0, as in KITTI; "
+        "camera c's poses are pose @ [I | -t_c] with t_c = K^-1 P_c[:, 3] from the sequence's calib.txt",
         "lidar": {
             "beams": int(len(rig.lidar_elevation_deg)),
             "elevation_deg": [float(rig.lidar_elevation_deg[0]), float(rig.lidar_elevation_deg[-1])],
@@ -364,11 +379,19 @@ def _ensure_locked(root: Path, spec: WorldSpec, workers: int, progress: bool) ->
     if recorded is not None:
         if recorded.get("generator") != "superdepth.data.synthetic":
             raise WorldError(f"{root / WORLD_FILE} was not written by superdepth.data.synthetic; choose another folder")
-        if recorded.get("spec", {}).get("generator_version") != spec.generator_version:
-            # Our own world from another generator version: its files are stale derived data. Re-render them
-            # rather than mixing versions (per-frame writes would otherwise keep the old frames).
-            _remove_rendered(root)
-            recorded = {"spec": spec.to_dict()}
+        recorded_spec = recorded.get("spec", {})
+        if recorded_spec.get("generator_version") != spec.generator_version:
+            if (recorded_spec.get("generator_version") in SAME_FRAMES_VERSIONS
+                    and {**recorded_spec, "generator_version": spec.generator_version} == spec.to_dict()):
+                # Only the odometry files differ from that version's: keep the frames, rewrite the rest below
+                # (an incomplete world rewrites its calibration, odometry files and splits).
+                shutil.rmtree(root / "odometry" / "poses", ignore_errors=True)
+                recorded = {**recorded, "spec": spec.to_dict(), "complete": False}
+            else:
+                # Our own world from another generator version: its files are stale derived data. Re-render them
+                # rather than mixing versions (per-frame writes would otherwise keep the old frames).
+                _remove_rendered(root)
+                recorded = {"spec": spec.to_dict()}
         _check_same_world(root, recorded, spec)
         if recorded.get("complete") is True and _all_files_present(root, spec):
             return root

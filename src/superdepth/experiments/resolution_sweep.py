@@ -1,0 +1,165 @@
+"""``make resolution-sweep``: the paper's Fig. 3, the depth metrics of one model as the input resolution grows.
+
+Trains (or reuses) one run per resolution of ``conf/tables/resolution_sweep.yaml``, evaluates each with one
+protocol and writes ``<output>.md`` / ``.tex`` (a row per resolution, best per column in bold), ``.json`` and
+``.png``: the relative change of each metric against the lowest resolution, as in the paper's figure.
+
+    python experiments/resolution_sweep.py [--resolutions "192x64 256x96"] [--upsampler U] [KEY=VALUE ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import re
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+from omegaconf import DictConfig, OmegaConf
+
+from superdepth.experiments.cli import (
+    add_common_arguments,
+    apply_eval_overrides,
+    configure_logging,
+    load_table_config,
+    merge_overrides,
+    output_paths,
+    schedule_overrides,
+)
+from superdepth.experiments.runs import RunFailedError, evaluate_run, run_dir_for, train_or_reuse
+from superdepth.experiments.tables import DEPTH_COLUMNS, Column, latex_table, markdown_table
+
+__all__ = ["SWEEP_COLUMNS", "parse_resolutions", "plot_relative_change", "relative_change", "main", "sweep_runs"]
+
+log = logging.getLogger(__name__)
+
+SWEEP_COLUMNS = (Column("resolution", "Resolution"), *DEPTH_COLUMNS)
+# The figure's metrics (the paper's Fig. 3 leaves RMSE out of its plot).
+PLOTTED = ("abs_rel", "sq_rel", "rmse_log", "a1", "a2", "a3")
+_RESOLUTION = re.compile(r"^(\d+)x(\d+)$")
+
+
+def parse_resolutions(value: str | Sequence[str]) -> list[str]:
+    """``"192x64 256x96"``, ``"192x64,256x96"`` or a list -> ``["192x64", "256x96"]``, sorted by pixel count."""
+    items = value.replace(",", " ").split() if isinstance(value, str) else [str(v) for v in value]
+    if not items:
+        raise ValueError("resolutions: give at least one WIDTHxHEIGHT, e.g. '192x64 256x96'")
+    for item in items:
+        if not _RESOLUTION.match(item):
+            raise ValueError(f"resolutions: {item!r} is not WIDTHxHEIGHT (a conf/resolution group name, e.g. 256x96)")
+    if len(set(items)) != len(items):
+        raise ValueError(f"resolutions: {items} names a resolution twice")
+    return sorted(items, key=lambda r: int(r.split("x")[0]) * int(r.split("x")[1]))
+
+
+def relative_change(rows: Sequence[dict[str, Any]], keys: Sequence[str] = PLOTTED) -> list[dict[str, float]]:
+    """Per row, ``100 * (value - first) / first`` for each metric key (percent against the first row)."""
+    first = rows[0]
+    return [{k: 100.0 * (row[k] - first[k]) / first[k] for k in keys} for row in rows]
+
+
+def sweep_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, progress: bool = True) -> list[dict[str, Any]]:
+    """Train or reuse the run of every resolution and evaluate it; one row per resolution."""
+    runtime = [] if progress else ["progress_bar=false"]
+    resolutions = parse_resolutions(cfg.resolutions)
+    upsampler = [f"upsampler={cfg.upsampler}"] if cfg.get("upsampler") else []
+    rows = []
+    for number, resolution in enumerate(resolutions, start=1):
+        # Same order as the ablation driver's, so the shared point has the same overrides and run folder.
+        base = [f"experiment={cfg.experiment}", f"data={cfg.data}", f"resolution={resolution}", f"trainer={cfg.trainer}"]
+        overrides = merge_overrides(base, upsampler, schedule_overrides(cfg.schedule, cfg.trainer, "stereo"), extra)
+        run_dir = run_dir_for(cfg.runs_dir, str(cfg.experiment), overrides)
+        log.info("[%d/%d] %s: %s", number, len(resolutions), resolution, run_dir)
+        metrics = train_or_reuse(run_dir, overrides, dry_run=dry_run, runtime=runtime)
+        row: dict[str, Any] = {"resolution": resolution, "run_dir": str(run_dir), "overrides": overrides}
+        if metrics is not None and not dry_run:
+            evaluation = evaluate_run(run_dir, metrics["checkpoint"], OmegaConf.to_container(cfg.evaluation), progress)
+            row.update(
+                resolution=metrics["config"]["resolution"], checkpoint=metrics["checkpoint"],
+                global_step=metrics["global_step"], wall_time_s=metrics["wall_time_s"], **evaluation["metrics"],
+            )
+        rows.append(row)
+    return rows
+
+
+def plot_relative_change(rows: Sequence[dict[str, Any]], path: str | Path, title: str) -> None:
+    """The paper's Fig. 3: relative change (%) of each metric against the lowest resolution."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = {c.key: c.header for c in DEPTH_COLUMNS}
+    change = relative_change(rows)
+    x = range(len(rows))
+    figure, axis = plt.subplots(figsize=(6.4, 4.0), dpi=120)
+    for key in PLOTTED:
+        style = "-o" if key.startswith("a") else "--s"  # higher-is-better solid, lower-is-better dashed
+        axis.plot(x, [c[key] for c in change], style, label=labels[key])
+    axis.axhline(0.0, color="grey", linewidth=0.8)
+    axis.set_xticks(list(x), [r["resolution"] for r in rows])
+    axis.set_xlabel("input resolution")
+    axis.set_ylabel(f"change against {rows[0]['resolution']} (%)")
+    axis.set_title(title)
+    axis.legend(ncol=2, fontsize="small")
+    axis.grid(alpha=0.3)
+    figure.tight_layout()
+    figure.savefig(path)
+    plt.close(figure)
+
+
+def write_sweep(rows: Sequence[dict[str, Any]], cfg: DictConfig, command: str, wall_time_s: float) -> list[str]:
+    """Write ``<output>.md``, ``.tex``, ``.json`` and ``.png``; returns their paths."""
+    md_path, tex_path, json_path, png_path = output_paths(cfg.output, ".md", ".tex", ".json", ".png")
+    protocol = cfg.evaluation
+    model = f"{cfg.experiment}" + (f" with upsampler={cfg.upsampler}" if cfg.get("upsampler") else "")
+    runs = ", ".join(f"{r['resolution']} {r['global_step']} steps in {r['wall_time_s'] / 60:.1f} min" for r in rows)
+    notes = [
+        f"{model} on the {cfg.data} test split ({int(rows[0].get('num_images', 0))} images), crop {protocol.crop}, "
+        f"cap {protocol.max_depth:g} m, {'median scaling' if protocol.median_scaling else 'metric scale'}; "
+        "every resolution trained with the same schedule.",
+        f"Training: {runs}. Made by `{command}` in {wall_time_s / 60:.1f} min in all. Plot: `{png_path.name}`.",
+    ]
+    md_path.write_text(markdown_table(SWEEP_COLUMNS, rows) + "\n" + "\n\n".join(notes) + "\n")
+    caption = f"Effect of the input resolution ({model}, {cfg.data} test split, {protocol.crop} crop)."
+    tex_path.write_text(latex_table(SWEEP_COLUMNS, rows, caption=caption, label="fig:highres-compare"))
+    plot_relative_change(rows, png_path, f"{model} on {cfg.data}")
+    record = {"rows": list(rows), "relative_change_percent": relative_change(rows),
+              "protocol": OmegaConf.to_container(protocol), "command": command, "wall_time_s": round(wall_time_s, 1)}
+    json_path.write_text(json.dumps(record, indent=2) + "\n")
+    return [str(md_path), str(tex_path), str(json_path), str(png_path)]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``experiments/resolution_sweep.py``; returns the exit status."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--resolutions", help="space- or comma-separated WIDTHxHEIGHT groups of conf/resolution")
+    parser.add_argument("--upsampler", help="upsampler group (conf/upsampler); default: the experiment's own")
+    parser.add_argument("--experiment", help="experiment config (conf/experiment), default paper_baseline")
+    add_common_arguments(parser)
+    given = list(argv) if argv is not None else sys.argv[1:]
+    args = parser.parse_args(given)
+    configure_logging()
+    if args.resolutions is not None:
+        args.resolutions = parse_resolutions(args.resolutions)
+    keys = ("data", "resolutions", "upsampler", "experiment", "trainer", "schedule", "runs_dir", "output")
+    cfg = load_table_config("resolution_sweep", args, keys)
+    started = time.perf_counter()
+    try:
+        args.overrides = apply_eval_overrides(cfg, args.overrides)
+        rows = sweep_runs(cfg, args.overrides, dry_run=args.dry_run, progress=not args.no_progress)
+    except (RunFailedError, ValueError) as error:
+        log.error("resolution sweep: %s", error)
+        return 1
+    if args.dry_run:
+        return 0
+    if len(rows) < 2:
+        log.warning("resolution sweep: one resolution only; the relative change is zero everywhere")
+    command = " ".join(["python experiments/resolution_sweep.py", *given])
+    for path in write_sweep(rows, cfg, command, time.perf_counter() - started):
+        log.info("written: %s", path)
+    print(markdown_table(SWEEP_COLUMNS, rows))
+    return 0

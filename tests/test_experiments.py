@@ -1,0 +1,244 @@
+"""The table drivers: table formatting, override merging, train-or-reuse, and a whole tiny ablation and sweep.
+
+The end-to-end part runs the real drivers (training subprocesses) on a 160x48 world at 128x64 with one
+training step per run: the numbers are meaningless, the files, rows, reuse and bold marks are not.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from superdepth.experiments import ablation, odometry_table, resolution_sweep
+from superdepth.experiments.cli import merge_overrides, override_key, schedule_overrides
+from superdepth.experiments.runs import RunFailedError, run_dir_for, run_key, train_or_reuse
+from superdepth.experiments.tables import Column, best_rows, latex_table, markdown_table
+
+from run_helpers import tiny_world_overrides
+
+COLUMNS = (Column("name", "Name"), Column("err", "Err", better="lower"), Column("acc", "Acc", better="higher"))
+
+
+# Tables.
+def test_best_value_of_each_ranked_column_is_bold_in_markdown_and_latex():
+    rows = [{"name": "a", "err": 0.2, "acc": 0.9}, {"name": "b", "err": 0.1, "acc": 0.8}]
+    assert best_rows(COLUMNS, rows) == {"err": {1}, "acc": {0}}
+    md = markdown_table(COLUMNS, rows).splitlines()
+    assert md[2] == "| a | 0.200 | **0.900** |" and md[3] == "| b | **0.100** | 0.800 |"
+    tex = latex_table(COLUMNS, rows)
+    assert r"a & 0.200 & \textbf{0.900} \\" in tex and r"b & \textbf{0.100} & 0.800 \\" in tex
+
+
+def test_values_that_print_the_same_are_both_best():
+    rows = [{"name": "a", "err": 0.1234, "acc": 0.5}, {"name": "b", "err": 0.1231, "acc": 0.5}]
+    assert best_rows(COLUMNS, rows) == {"err": {0, 1}, "acc": {0, 1}}
+
+
+def test_missing_values_print_a_dash_and_are_never_best():
+    rows = [{"name": "a", "err": None, "acc": 0.5}, {"name": "b", "err": 0.3, "acc": float("nan")}]
+    assert best_rows(COLUMNS, rows) == {"err": {1}, "acc": {0}}
+    assert "| a | - | **0.500** |" in markdown_table(COLUMNS, rows)
+
+
+def test_a_row_without_a_column_names_the_row_and_the_key():
+    with pytest.raises(KeyError, match=r"row 1 .*\['acc'\]"):
+        markdown_table(COLUMNS, [{"name": "a", "err": 1, "acc": 1}, {"name": "b", "err": 1}])
+
+
+def test_latex_escapes_labels():
+    tex = latex_table(COLUMNS, [{"name": "SP_FA & 50%", "err": 1.0, "acc": 1.0}])
+    assert r"SP\_FA \& 50\%" in tex
+
+
+# Overrides and run identity.
+def test_a_later_override_of_the_same_key_replaces_the_earlier_in_place():
+    merged = merge_overrides(["experiment=x", "resolution=256x96", "trainer.max_steps=-1"], ["resolution=128x64"])
+    assert merged == ["experiment=x", "resolution=128x64", "trainer.max_steps=-1"]
+    assert override_key("+model.extra=1") == "model.extra" and override_key("~data.gt") == "data.gt"
+    with pytest.raises(ValueError, match="not KEY=VALUE"):
+        merge_overrides(["resolution"])
+
+
+def test_run_identity_ignores_the_order_of_overrides_but_not_their_values():
+    assert run_key(["a=1", "b=2"]) == run_key(["b=2", "a=1"])
+    assert run_key(["a=1", "b=2"]) != run_key(["a=1", "b=3"])
+    assert run_dir_for("runs", "paper_sp", ["a=1"]).name == f"paper_sp-{run_key(['a=1'])}"
+
+
+def test_auto_schedule_is_the_cpu_one_only_on_the_cpu_trainer():
+    assert schedule_overrides("auto", "cpu", "stereo") == schedule_overrides("cpu", "gpu", "stereo")
+    assert "trainer.max_epochs=24" in schedule_overrides("auto", "cpu", "stereo")
+    assert schedule_overrides("auto", "ddp_8xv100", "stereo") == []
+    with pytest.raises(ValueError, match="no stage 'warmup'"):
+        schedule_overrides("cpu", "cpu", "warmup")
+
+
+def test_sweep_resolutions_are_parsed_sorted_and_checked():
+    assert resolution_sweep.parse_resolutions("384x128, 192x64 256x96") == ["192x64", "256x96", "384x128"]
+    with pytest.raises(ValueError, match="'256' is not WIDTHxHEIGHT"):
+        resolution_sweep.parse_resolutions("256 x96")
+    with pytest.raises(ValueError, match="twice"):
+        resolution_sweep.parse_resolutions("256x96 256x96")
+
+
+def test_relative_change_is_percent_against_the_first_row():
+    rows = [{"m": 0.2}, {"m": 0.15}, {"m": 0.3}]
+    assert [r["m"] for r in resolution_sweep.relative_change(rows, keys=("m",))] == pytest.approx([0.0, -25.0, 50.0])
+
+
+# Train-or-reuse without training (the subprocess is replaced by a recorder).
+class FakeTraining:
+    def __init__(self, returncode: int = 0):
+        self.commands: list[list[str]] = []
+        self.returncode = returncode
+
+    def __call__(self, command, env=None, check=False):
+        self.commands.append(list(command))
+        run_dir = Path(next(c for c in command if c.startswith("hydra.run.dir=")).split("=", 1)[1])
+        if self.returncode == 0:
+            (run_dir / "metrics.json").write_text(json.dumps({"checkpoint": "x.ckpt"}))
+        return subprocess.CompletedProcess(command, self.returncode)
+
+
+def test_a_finished_run_is_reused_and_an_unfinished_one_resumed(tmp_path, monkeypatch):
+    fake = FakeTraining()
+    monkeypatch.setattr(subprocess, "run", fake)
+    run_dir = tmp_path / "run"
+    assert train_or_reuse(run_dir, ["a=1"], runtime=["progress_bar=false"]) == {"checkpoint": "x.ckpt"}
+    assert "ckpt_path=last" not in fake.commands[0] and "progress_bar=false" in fake.commands[0]
+    assert train_or_reuse(run_dir, ["a=1"]) == {"checkpoint": "x.ckpt"}
+    assert len(fake.commands) == 1  # reused, not retrained
+    (run_dir / "metrics.json").unlink()
+    (run_dir / "checkpoints").mkdir()
+    (run_dir / "checkpoints" / "last.ckpt").write_bytes(b"")
+    train_or_reuse(run_dir, ["a=1"])
+    assert fake.commands[-1][-1] == "ckpt_path=last"
+
+
+def test_a_folder_of_another_run_or_a_failed_training_is_a_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setattr(subprocess, "run", FakeTraining())
+    train_or_reuse(tmp_path / "run", ["a=1"])
+    with pytest.raises(RunFailedError, match=r"holds a different run"):
+        train_or_reuse(tmp_path / "run", ["a=2"])
+    monkeypatch.setattr(subprocess, "run", FakeTraining(returncode=3))
+    with pytest.raises(RunFailedError, match=r"exited with status 3 in .*failed.*resume"):
+        train_or_reuse(tmp_path / "failed", ["a=1"])
+
+
+# The real drivers end to end.
+@pytest.fixture(scope="module")
+def tiny_run_overrides(tmp_path_factory) -> list[str]:
+    root = tmp_path_factory.mktemp("tables")
+    return [
+        *tiny_world_overrides(root / "world"),
+        "resolution=128x64",
+        "trainer.max_steps=1",
+        "data.batch_size=2",
+        "model.depth_net.width_multiplier=0.25",
+        "report_baseline=false",
+    ]
+
+
+@pytest.fixture(scope="module")
+def tiny_ablation(tmp_path_factory, tiny_run_overrides) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("ablation")
+    runs, output = root / "runs", root / "results" / "ablation"
+    status = ablation.main(["--runs-dir", str(runs), "--output", str(output), "--no-progress", *tiny_run_overrides])
+    assert status == 0
+    return runs, output
+
+
+@pytest.mark.slow
+def test_ablation_writes_four_rows_in_the_paper_layout_with_bold_best(tiny_ablation):
+    runs, output = tiny_ablation
+    md = output.with_suffix(".md").read_text().splitlines()
+    assert md[0] == "| Method | Resolution | Dataset | Train | Abs Rel | Sq Rel | RMSE | RMSE log | δ<1.25 | δ<1.25² | δ<1.25³ |"
+    body = [line for line in md[2:6]]
+    assert [line.split(" | ")[0] for line in body] == ["| Ours", "| Ours-SP", "| Ours-FA", "| Ours-SP+FA"]
+    assert all(" | 128x64 | Synth | S | " in line for line in body)
+    cells = [line.strip("| ").split(" | ") for line in body]
+    assert all(any(row[c].startswith("**") for row in cells) for c in range(4, 11))  # a best in every metric
+    record = json.loads(output.with_suffix(".json").read_text())
+    rows = record["rows"]
+    assert len(rows) == 4 and all(0 < r["abs_rel"] < 10 and 0 <= r["a1"] <= 1 for r in rows)
+    # Each ranked column has its bold cell at the row with the best number of the JSON record.
+    best_abs_rel = min(round(r["abs_rel"], 3) for r in rows)
+    assert f"**{best_abs_rel:.3f}**" in "\n".join(body)
+    # The fine-tunes start from their base variant's best checkpoint.
+    by_key = {r["key"]: r for r in rows}
+    assert f"init_from={by_key['baseline']['checkpoint']}" in by_key["fa"]["overrides"]
+    assert f"init_from={by_key['sp']['checkpoint']}" in by_key["sp_fa"]["overrides"]
+    tex = output.with_suffix(".tex").read_text()
+    assert tex.count(r"\\") == 5 and r"\textbf{" in tex and r"$\delta < 1.25^2$" in tex
+    assert len(list(runs.iterdir())) == 4
+
+
+@pytest.mark.slow
+def test_a_second_ablation_reuses_every_run_and_the_sweep_shares_the_baseline(tiny_ablation, tiny_run_overrides, monkeypatch):
+    runs, output = tiny_ablation
+    before = {p: p.stat().st_mtime_ns for p in runs.glob("*/metrics.json")}
+    trained = []
+    monkeypatch.setattr(subprocess, "run", lambda command, **kw: trained.append(command))
+    assert ablation.main(["--runs-dir", str(runs), "--output", str(output), "--no-progress", *tiny_run_overrides]) == 0
+    assert trained == [] and {p: p.stat().st_mtime_ns for p in runs.glob("*/metrics.json")} == before
+    monkeypatch.undo()
+    sweep_output = output.with_name("sweep")
+    status = resolution_sweep.main([
+        "--runs-dir", str(runs), "--output", str(sweep_output), "--resolutions", "128x64 192x64", "--no-progress",
+        *[o for o in tiny_run_overrides if not o.startswith("resolution=")],
+    ])
+    assert status == 0
+    baseline_dir = json.loads(output.with_suffix(".json").read_text())["rows"][0]["run_dir"]
+    sweep = json.loads(sweep_output.with_suffix(".json").read_text())
+    assert sweep["rows"][0]["run_dir"] == baseline_dir  # 128x64 is the ablation's baseline run, reused
+    assert [r["resolution"] for r in sweep["rows"]] == ["128x64", "192x64"]
+    assert sweep["relative_change_percent"][0] == {k: 0.0 for k in resolution_sweep.PLOTTED}
+    assert sweep_output.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(list(runs.iterdir())) == 5
+
+
+def test_a_failing_run_stops_the_driver_with_status_1_and_names_the_run(tmp_path, caplog):
+    # An unknown resolution group fails in the training subprocess, before any data is read.
+    status = resolution_sweep.main(["--runs-dir", str(tmp_path), "--output", str(tmp_path / "s"),
+                                    "--resolutions", "100x32", "--no-progress"])
+    assert status == 1
+    assert "exited with status 1" in caplog.text and str(tmp_path) in caplog.text
+    assert not (tmp_path / "s.md").exists()
+
+
+@pytest.mark.slow
+def test_odometry_table_trains_both_stages_and_writes_table_2(tmp_path, monkeypatch):
+    # Both stages' worlds (raw for the stereo stage, with long drives for the pose stage) go to their default
+    # folders under the cache; data.world_root would make them collide.
+    monkeypatch.setenv("SUPERDEPTH_CACHE", str(tmp_path / "cache"))
+    tiny = [o for o in tiny_world_overrides(None, drives=10, frames=4)]
+    output = tmp_path / "results" / "odometry"
+    status = odometry_table.main([
+        "--runs-dir", str(tmp_path / "runs"), "--output", str(output), "--no-progress", *tiny,
+        "data.world.odometry_frames=30", "resolution=128x64", "trainer.max_steps=1", "data.batch_size=2",
+        "model.depth_net.width_multiplier=0.25", "report_baseline=false", "eval.segment_lengths=[10,20]",
+    ])
+    assert status == 0
+    md = output.with_suffix(".md").read_text().splitlines()
+    assert md[0] == "| Seq | Split | Length (m) | t_rel (%) | r_rel (°/100 m) | ATE (m) |"
+    assert [line.split(" | ")[:2] for line in md[2:7]] == [
+        ["| 10", "train"], ["| 11", "test"], ["| Train avg", ""], ["| Test avg", ""], ["| Overall avg", ""]]
+    record = json.loads(output.with_suffix(".json").read_text())
+    sequences = record["evaluation"]["sequences"]
+    assert set(sequences) == {"10", "11"} and all(s["frames"] == 30 for s in sequences.values())
+    assert all(s["t_rel"] > 0 and s["ate"] > 0 for s in sequences.values())
+    assert record["rows"][4]["t_rel"] == pytest.approx((sequences["10"]["t_rel"] + sequences["11"]["t_rel"]) / 2)
+    # The pose stage starts from the stereo run's checkpoint and its trajectories are in KITTI format.
+    assert f"init_from={record['stereo']['checkpoint']}" in json.loads(
+        (Path(record["pose_run"]) / "table_run.json").read_text())["overrides"]
+    trajectory = (Path(record["pose_run"]) / "eval_odometry" / "trajectories" / "11.txt").read_text().splitlines()
+    assert len(trajectory) == 30 and all(len(line.split()) == 12 for line in trajectory)
+    assert output.with_name("odometry_11.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_unknown_evaluation_key_is_refused_with_the_known_keys(tmp_path, caplog):
+    status = ablation.main(["--runs-dir", str(tmp_path), "--dry-run", "eval.max_dept=50"])
+    assert status == 1 and "eval.max_dept: not a key of the evaluation protocol" in caplog.text
