@@ -20,6 +20,8 @@ max_depth: 80.0
 median_scaling: false
 post_process: false
 batch_size: 4
+# null: cuda when available, else cpu.
+device: null
 num_workers: 2
 progress_bar: true
 output_dir: eval

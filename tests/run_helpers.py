@@ -25,24 +25,30 @@ def tiny_world_overrides(world_root: Path | None, drives: int = 3, frames: int =
     ]
 
 
-def train_one_step(root: Path) -> Path:
-    """A one-step training run of a slim model at 128x64 on a tiny world; returns its last.ckpt."""
+# A slim model at 128x64 for one step: the checkpoint is real, training it takes seconds.
+ONE_STEP = [
+    "resolution=128x64",
+    "data.batch_size=2",
+    "trainer.max_steps=1",
+    "trainer.max_epochs=-1",
+    "progress_bar=false",
+    "report_baseline=false",
+    "model.depth_net.width_multiplier=0.25",
+]
+
+
+def _train(root: Path, overrides: list[str]) -> Path:
     from superdepth.train import run
 
-    overrides = [
-        "resolution=128x64",
-        *tiny_world_overrides(root / "world"),
-        "data.batch_size=2",
-        "trainer.max_steps=1",
-        "trainer.max_epochs=-1",
-        "progress_bar=false",
-        "report_baseline=false",
-        "model.depth_net.width_multiplier=0.25",
-    ]
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("train", overrides=overrides)
     run(cfg, run_dir=root / "run")
     return root / "run" / "checkpoints" / "last.ckpt"
+
+
+def train_one_step(root: Path) -> Path:
+    """A one-step training run of a slim model at 128x64 on a tiny world; returns its last.ckpt."""
+    return _train(root, [*tiny_world_overrides(root / "world"), *ONE_STEP])
 
 
 def write_tampered_checkpoint(path: Path) -> Path:
@@ -63,25 +69,13 @@ def train_pose_one_step(root: Path, odometry_frames: int = 6) -> Path:
 
     It trains on the world's raw layout (whose splits carry depth ground truth for validation and test); the
     world's ``odometry/`` folder then holds the same drives as odometry sequences for ``task=odometry``."""
-    from superdepth.train import run
-
-    overrides = [
+    return _train(root, [
         "experiment=paper_pose",
         "init_from=null",
         "data=synthetic",
-        "resolution=128x64",
+        "trainer=cpu",
         *tiny_world_overrides(root / "world"),
         "data.world.odometry=true",
         f"data.world.odometry_frames={odometry_frames}",
-        "data.batch_size=2",
-        "trainer=cpu",
-        "trainer.max_steps=1",
-        "trainer.max_epochs=-1",
-        "progress_bar=false",
-        "report_baseline=false",
-        "model.depth_net.width_multiplier=0.25",
-    ]
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("train", overrides=overrides)
-    run(cfg, run_dir=root / "run")
-    return root / "run" / "checkpoints" / "last.ckpt"
+        *ONE_STEP,
+    ])

@@ -70,7 +70,7 @@ def saved_config(checkpoint: dict[str, Any], path: str | Path = "<checkpoint>") 
 def load_module(path: str | Path, map_location: str | torch.device = "cpu") -> tuple[Any, DictConfig]:
     """Rebuild the ``SuperDepthModule`` of a checkpoint from its saved config and load its weights.
 
-    Returns ``(module in eval mode, run config)``.
+    Returns ``(module in eval mode on map_location, run config)``.
     """
     import hydra
 
@@ -84,6 +84,8 @@ def load_module(path: str | Path, map_location: str | torch.device = "cpu") -> t
             f"(missing {list(missing)[:5]}, unexpected {list(unexpected)[:5]})"
         )
     module.run_config = OmegaConf.to_container(cfg, resolve=True)
+    # load_state_dict copies into the module's own (CPU) tensors, so the module itself must move.
+    module.to(map_location)
     module.eval()
     return module, cfg
 

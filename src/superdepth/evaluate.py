@@ -10,7 +10,7 @@ resolution. Protocol (REFERENCE.md section 1): disparity resized to the GT size,
 ``predictions=PATH.npz`` scores precomputed depth maps (metres, keys ``depth_00000`` ... in split order, any
 resolution; resized bilinearly to the GT) instead of a checkpoint, e.g. another method's output.
 
-Writes ``<output_dir>/depth_metrics.json`` (metrics, protocol, counts) and ``depth_metrics.md`` (a table row).
+Runs on ``device`` (default: cuda when available). Writes ``<output_dir>/depth_metrics.json`` (metrics, protocol, counts) and ``depth_metrics.md`` (a table row).
 Checkpoints are read as data only (``weights_only=True``).
 
 ``task=odometry`` (:func:`superdepth.evaluate_odometry.evaluate_odometry`) scores a pose-stage checkpoint, or
@@ -36,7 +36,7 @@ from omegaconf import DictConfig, OmegaConf
 from superdepth.config import CONF_DIR, quiet_known_warnings
 from superdepth.report import METRIC_KEYS
 
-__all__ = ["evaluate_depth", "main"]
+__all__ = ["evaluate_depth", "evaluation_device", "main"]
 
 log = logging.getLogger(__name__)
 
@@ -55,6 +55,11 @@ def _data_config(cfg: DictConfig, run_cfg: DictConfig | None) -> DictConfig:
     return data
 
 
+def evaluation_device(cfg: DictConfig) -> torch.device:
+    """``cfg.device``, or cuda when available, else cpu."""
+    return torch.device(cfg.get("device") or ("cuda" if torch.cuda.is_available() else "cpu"))
+
+
 def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
     """Score a checkpoint (or a predictions file) on the test split; returns what ``depth_metrics.json`` holds."""
     from rich.progress import track
@@ -65,7 +70,8 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
 
     if (cfg.checkpoint is None) == (cfg.predictions is None):
         raise ValueError("evaluate: give exactly one of checkpoint=PATH and predictions=PATH.npz")
-    module, run_cfg = (load_module(cfg.checkpoint) if cfg.checkpoint is not None else (None, None))
+    device = evaluation_device(cfg)
+    module, run_cfg = (load_module(cfg.checkpoint, map_location=device) if cfg.checkpoint is not None else (None, None))
     datamodule = hydra.utils.instantiate(_data_config(cfg, run_cfg))
     datamodule.prepare_data()
     datamodule.setup("test")
@@ -76,8 +82,10 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
     loader = datamodule.test_dataloader()
     if module is not None:
         module.eval_post_process = bool(cfg.post_process)
+        metric.to(device)
         with torch.no_grad():
             for batch in track(loader, description="evaluating", disable=not cfg.progress_bar):
+                batch = {k: v.to(device) if torch.is_tensor(v) else v for k, v in batch.items()}
                 module.update_depth_metrics(metric, batch)
     else:
         predictions_path = Path(cfg.predictions)

@@ -293,7 +293,10 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
 
     if (cfg.checkpoint is None) == (cfg.predictions is None):
         raise ValueError("evaluate: give exactly one of checkpoint=PATH and predictions=FOLDER (of XX.txt poses)")
-    module, run_cfg = (load_module(cfg.checkpoint) if cfg.checkpoint is not None else (None, None))
+    from superdepth.evaluate import evaluation_device
+
+    device = evaluation_device(cfg)
+    module, run_cfg = (load_module(cfg.checkpoint, map_location=device) if cfg.checkpoint is not None else (None, None))
     if module is not None:
         _pose_stage_module(module, str(cfg.checkpoint))
     predictions = Path(cfg.predictions).expanduser() if cfg.predictions is not None else None

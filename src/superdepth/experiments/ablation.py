@@ -13,22 +13,12 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import sys
-import time
 from typing import Any, Sequence
 
 from omegaconf import DictConfig, OmegaConf
 
-from superdepth.experiments.cli import (
-    add_common_arguments,
-    apply_eval_overrides,
-    configure_logging,
-    load_table_config,
-    merge_overrides,
-    output_paths,
-    schedule_overrides,
-)
-from superdepth.experiments.runs import RunFailedError, evaluate_run, run_dir_for, train_or_reuse
+from superdepth.experiments.cli import merge_overrides, output_paths, run_driver, schedule_overrides
+from superdepth.experiments.runs import evaluate_run, run_dir_for, train_or_reuse
 from superdepth.experiments.tables import DEPTH_COLUMNS, Column, latex_table, markdown_table
 
 __all__ = ["ABLATION_COLUMNS", "ablation_runs", "main", "write_ablation_table"]
@@ -126,22 +116,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``experiments/ablation_table.py``; returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--resolution", help="resolution config group (conf/resolution), e.g. 256x96 or 1024x384")
-    add_common_arguments(parser)
-    given = list(argv) if argv is not None else sys.argv[1:]
-    args = parser.parse_args(given)
-    configure_logging()
-    cfg = load_table_config("ablation", args, ("data", "resolution", "trainer", "schedule", "runs_dir", "output"))
-    started = time.perf_counter()
-    try:
-        args.overrides = apply_eval_overrides(cfg, args.overrides)
-        rows = ablation_runs(cfg, args.overrides, dry_run=args.dry_run, progress=not args.no_progress)
-    except (RunFailedError, ValueError) as error:
-        log.error("ablation table: %s", error)
-        return 1
-    if args.dry_run:
-        return 0
-    command = " ".join(["python experiments/ablation_table.py", *given])
-    for path in write_ablation_table(rows, cfg, command, time.perf_counter() - started):
-        log.info("written: %s", path)
-    print(markdown_table(ABLATION_COLUMNS, rows))
-    return 0
+    keys = ("data", "resolution", "trainer", "schedule", "runs_dir", "output")
+    return run_driver("ablation", "ablation_table", parser, keys, ablation_runs, write_ablation_table,
+                      lambda rows: markdown_table(ABLATION_COLUMNS, rows), argv)

@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
+import time
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -20,8 +22,11 @@ __all__ = [
     "merge_overrides",
     "output_paths",
     "override_key",
+    "run_driver",
     "schedule_overrides",
 ]
+
+log = logging.getLogger(__name__)
 
 TABLES_DIR = CONF_DIR / "tables"
 
@@ -105,3 +110,38 @@ def output_paths(prefix: str | Path, *suffixes: str) -> list[Path]:
     prefix = Path(prefix)
     prefix.parent.mkdir(parents=True, exist_ok=True)
     return [prefix.with_name(prefix.name + s) for s in suffixes]
+
+
+def run_driver(
+    table: str,
+    script: str,
+    parser: argparse.ArgumentParser,
+    keys: Sequence[str],
+    build: Callable[..., Any],
+    write: Callable[[Any, DictConfig, str, float], list[str]],
+    render: Callable[[Any], str],
+    argv: Sequence[str] | None = None,
+) -> int:
+    """The body of every driver's ``main``: parse, load ``conf/tables/<table>.yaml``, train or reuse and
+    evaluate (``build(cfg, overrides, dry_run=, progress=)``), write the files, print the table; exit status."""
+    from superdepth.experiments.runs import RunFailedError
+
+    add_common_arguments(parser)
+    given = list(argv) if argv is not None else sys.argv[1:]
+    args = parser.parse_args(given)
+    configure_logging()
+    started = time.perf_counter()
+    try:
+        cfg = load_table_config(table, args, keys)
+        overrides = apply_eval_overrides(cfg, args.overrides)
+        result = build(cfg, overrides, dry_run=args.dry_run, progress=not args.no_progress)
+    except (RunFailedError, ValueError, FileNotFoundError) as error:
+        log.error("%s: %s", script, error)
+        return 1
+    if args.dry_run or result is None:
+        return 0
+    command = " ".join([f"python experiments/{script}.py", *given])
+    for path in write(result, cfg, command, time.perf_counter() - started):
+        log.info("written: %s", path)
+    print(render(result))
+    return 0

@@ -18,23 +18,13 @@ import argparse
 import json
 import logging
 import shutil
-import sys
-import time
 from pathlib import Path
 from typing import Any, Sequence
 
 from omegaconf import DictConfig, OmegaConf
 
-from superdepth.experiments.cli import (
-    add_common_arguments,
-    apply_eval_overrides,
-    configure_logging,
-    load_table_config,
-    merge_overrides,
-    output_paths,
-    schedule_overrides,
-)
-from superdepth.experiments.runs import RunFailedError, run_dir_for, train_or_reuse
+from superdepth.experiments.cli import merge_overrides, output_paths, run_driver, schedule_overrides
+from superdepth.experiments.runs import run_dir_for, train_or_reuse
 from superdepth.experiments.tables import Column, latex_table, markdown_table
 
 __all__ = ["ODOMETRY_COLUMNS", "evaluate_pose_run", "main", "odometry_rows", "odometry_runs"]
@@ -162,23 +152,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--stereo-data", help="data group of the stereo stage (default synthetic; kitti_eigen)")
     parser.add_argument("--resolution", help="resolution group of both stages, e.g. 256x96 or 1024x384")
-    add_common_arguments(parser)
-    given = list(argv) if argv is not None else sys.argv[1:]
-    args = parser.parse_args(given)
-    configure_logging()
     keys = ("data", "stereo_data", "resolution", "trainer", "schedule", "runs_dir", "output")
-    cfg = load_table_config("odometry", args, keys)
-    started = time.perf_counter()
-    try:
-        args.overrides = apply_eval_overrides(cfg, args.overrides)
-        result = odometry_runs(cfg, args.overrides, dry_run=args.dry_run, progress=not args.no_progress)
-    except (RunFailedError, ValueError, FileNotFoundError) as error:
-        log.error("odometry table: %s", error)
-        return 1
-    if result is None:
-        return 0
-    command = " ".join(["python experiments/odometry_table.py", *given])
-    for path in write_odometry_table(result, cfg, command, time.perf_counter() - started):
-        log.info("written: %s", path)
-    print(markdown_table(ODOMETRY_COLUMNS, odometry_rows(result["evaluation"])))
-    return 0
+    return run_driver("odometry", "odometry_table", parser, keys, odometry_runs, write_odometry_table,
+                      lambda result: markdown_table(ODOMETRY_COLUMNS, odometry_rows(result["evaluation"])), argv)

@@ -13,23 +13,13 @@ import argparse
 import json
 import logging
 import re
-import sys
-import time
 from pathlib import Path
 from typing import Any, Sequence
 
 from omegaconf import DictConfig, OmegaConf
 
-from superdepth.experiments.cli import (
-    add_common_arguments,
-    apply_eval_overrides,
-    configure_logging,
-    load_table_config,
-    merge_overrides,
-    output_paths,
-    schedule_overrides,
-)
-from superdepth.experiments.runs import RunFailedError, evaluate_run, run_dir_for, train_or_reuse
+from superdepth.experiments.cli import merge_overrides, output_paths, run_driver, schedule_overrides
+from superdepth.experiments.runs import evaluate_run, run_dir_for, train_or_reuse
 from superdepth.experiments.tables import DEPTH_COLUMNS, Column, latex_table, markdown_table
 
 __all__ = ["SWEEP_COLUMNS", "parse_resolutions", "plot_relative_change", "relative_change", "main", "sweep_runs"]
@@ -139,27 +129,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--resolutions", help="space- or comma-separated WIDTHxHEIGHT groups of conf/resolution")
     parser.add_argument("--upsampler", help="upsampler group (conf/upsampler); default: the experiment's own")
     parser.add_argument("--experiment", help="experiment config (conf/experiment), default paper_baseline")
-    add_common_arguments(parser)
-    given = list(argv) if argv is not None else sys.argv[1:]
-    args = parser.parse_args(given)
-    configure_logging()
-    if args.resolutions is not None:
-        args.resolutions = parse_resolutions(args.resolutions)
     keys = ("data", "resolutions", "upsampler", "experiment", "trainer", "schedule", "runs_dir", "output")
-    cfg = load_table_config("resolution_sweep", args, keys)
-    started = time.perf_counter()
-    try:
-        args.overrides = apply_eval_overrides(cfg, args.overrides)
-        rows = sweep_runs(cfg, args.overrides, dry_run=args.dry_run, progress=not args.no_progress)
-    except (RunFailedError, ValueError) as error:
-        log.error("resolution sweep: %s", error)
-        return 1
-    if args.dry_run:
-        return 0
-    if len(rows) < 2:
-        log.warning("resolution sweep: one resolution only; the relative change is zero everywhere")
-    command = " ".join(["python experiments/resolution_sweep.py", *given])
-    for path in write_sweep(rows, cfg, command, time.perf_counter() - started):
-        log.info("written: %s", path)
-    print(markdown_table(SWEEP_COLUMNS, rows))
-    return 0
+    return run_driver("resolution_sweep", "resolution_sweep", parser, keys, sweep_runs, write_sweep,
+                      lambda rows: markdown_table(SWEEP_COLUMNS, rows), argv)
