@@ -14,7 +14,7 @@ import pytest
 
 from superdepth.experiments import ablation, odometry_table, resolution_sweep
 from superdepth.experiments.cli import merge_overrides, override_key, schedule_overrides
-from superdepth.experiments.runs import RunFailedError, run_dir_for, run_key, train_or_reuse
+from superdepth.experiments.runs import RunFailedError, portable_path, run_dir_for, run_key, train_or_reuse
 from superdepth.experiments.tables import Column, best_rows, latex_table, markdown_table
 
 from run_helpers import tiny_world_overrides
@@ -60,6 +60,12 @@ def test_a_later_override_of_the_same_key_replaces_the_earlier_in_place():
     assert override_key("+model.extra=1") == "model.extra" and override_key("~data.gt") == "data.gt"
     with pytest.raises(ValueError, match="not KEY=VALUE"):
         merge_overrides(["resolution"])
+
+
+def test_paths_below_the_working_directory_are_made_relative(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert portable_path(tmp_path / "runs" / "a.ckpt") == "runs/a.ckpt"
+    assert portable_path("/elsewhere/a.ckpt") == "/elsewhere/a.ckpt"
 
 
 def test_run_identity_ignores_the_order_of_overrides_but_not_their_values():
@@ -169,8 +175,8 @@ def test_ablation_writes_four_rows_in_the_paper_layout_with_bold_best(tiny_ablat
     assert f"**{best_abs_rel:.3f}**" in "\n".join(body)
     # The fine-tunes start from their base variant's best checkpoint.
     by_key = {r["key"]: r for r in rows}
-    assert f"init_from={by_key['baseline']['checkpoint']}" in by_key["fa"]["overrides"]
-    assert f"init_from={by_key['sp']['checkpoint']}" in by_key["sp_fa"]["overrides"]
+    assert f"init_from={portable_path(by_key['baseline']['checkpoint'])}" in by_key["fa"]["overrides"]
+    assert f"init_from={portable_path(by_key['sp']['checkpoint'])}" in by_key["sp_fa"]["overrides"]
     tex = output.with_suffix(".tex").read_text()
     assert tex.count(r"\\") == 5 and r"\textbf{" in tex and r"$\delta < 1.25^2$" in tex
     assert len(list(runs.iterdir())) == 4
@@ -231,8 +237,10 @@ def test_odometry_table_trains_both_stages_and_writes_table_2(tmp_path, monkeypa
     assert set(sequences) == {"10", "11"} and all(s["frames"] == 30 for s in sequences.values())
     assert all(s["t_rel"] > 0 and s["ate"] > 0 for s in sequences.values())
     assert record["rows"][4]["t_rel"] == pytest.approx((sequences["10"]["t_rel"] + sequences["11"]["t_rel"]) / 2)
+    # Odometry data has no depth ground truth: the pose run skips the depth test instead of failing in it.
+    assert record["pose"]["test"] == {} and record["pose"]["constant_depth_baseline"] is None
     # The pose stage starts from the stereo run's checkpoint and its trajectories are in KITTI format.
-    assert f"init_from={record['stereo']['checkpoint']}" in json.loads(
+    assert f"init_from={portable_path(record['stereo']['checkpoint'])}" in json.loads(
         (Path(record["pose_run"]) / "table_run.json").read_text())["overrides"]
     trajectory = (Path(record["pose_run"]) / "eval_odometry" / "trajectories" / "11.txt").read_text().splitlines()
     assert len(trajectory) == 30 and all(len(line.split()) == 12 for line in trajectory)

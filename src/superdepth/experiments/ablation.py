@@ -18,7 +18,7 @@ from typing import Any, Sequence
 from omegaconf import DictConfig, OmegaConf
 
 from superdepth.experiments.cli import merge_overrides, output_paths, run_driver, schedule_overrides
-from superdepth.experiments.runs import evaluate_run, run_dir_for, train_or_reuse
+from superdepth.experiments.runs import evaluate_run, portable_path, run_dir_for, train_or_reuse
 from superdepth.experiments.tables import DEPTH_COLUMNS, Column, latex_table, markdown_table
 
 __all__ = ["ABLATION_COLUMNS", "ablation_runs", "main", "write_ablation_table"]
@@ -52,7 +52,7 @@ def ablation_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, 
             if variant.init_from not in finished:
                 raise ValueError(f"variant {variant.key}: init_from={variant.init_from} must name an earlier variant")
             parent = finished[variant.init_from]
-            init = [f"init_from={parent['checkpoint'] if parent else '<best checkpoint of ' + variant.init_from + '>'}"]
+            init = [f"init_from={portable_path(parent['checkpoint']) if parent else '<best checkpoint of ' + variant.init_from + '>'}"]
         overrides = merge_overrides(base, schedule_overrides(cfg.schedule, cfg.trainer, variant.stage), init, extra)
         run_dir = run_dir_for(cfg.runs_dir, str(variant.experiment), overrides)
         log.info("[%d/%d] %s: %s", number, len(variants), variant.label, run_dir)

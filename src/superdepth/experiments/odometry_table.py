@@ -24,7 +24,7 @@ from typing import Any, Sequence
 from omegaconf import DictConfig, OmegaConf
 
 from superdepth.experiments.cli import merge_overrides, output_paths, run_driver, schedule_overrides
-from superdepth.experiments.runs import run_dir_for, train_or_reuse
+from superdepth.experiments.runs import portable_path, run_dir_for, train_or_reuse
 from superdepth.experiments.tables import Column, latex_table, markdown_table
 
 __all__ = ["ODOMETRY_COLUMNS", "evaluate_pose_run", "main", "odometry_rows", "odometry_runs"]
@@ -79,7 +79,7 @@ def odometry_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, 
     stereo_dir = run_dir_for(cfg.runs_dir, str(cfg.stereo_experiment), stereo)
     log.info("[1/3] stereo model: %s", stereo_dir)
     stereo_metrics = train_or_reuse(stereo_dir, stereo, dry_run=dry_run, runtime=runtime)
-    init = stereo_metrics["checkpoint"] if stereo_metrics else f"<best checkpoint of {stereo_dir}>"
+    init = portable_path(stereo_metrics["checkpoint"]) if stereo_metrics else f"<best checkpoint of {stereo_dir}>"
     data_overrides = [str(o) for o in (cfg.get("data_overrides") or {}).get(cfg.data, [])]
     pose = merge_overrides(
         [f"experiment={cfg.pose_experiment}", f"data={cfg.data}", f"resolution={cfg.resolution}",

@@ -27,6 +27,7 @@ __all__ = [
     "RUN_SPEC_FILE",
     "RunFailedError",
     "evaluate_run",
+    "portable_path",
     "run_dir_for",
     "run_key",
     "train_command",
@@ -40,6 +41,15 @@ RUN_SPEC_FILE = "table_run.json"
 
 class RunFailedError(RuntimeError):
     """A training or evaluation run of a table driver did not finish."""
+
+
+def portable_path(path: str | Path) -> str:
+    """``path`` relative to the working directory when it lies below it (Lightning reports absolute paths),
+    so that an ``init_from=`` override, and the run folder named by its hash, survive moving the checkout."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
 
 
 def run_key(overrides: Sequence[str]) -> str:
