@@ -82,13 +82,14 @@ def plot_relative_change(rows: Sequence[dict[str, Any]], path: str | Path, title
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    labels = {c.key: c.header for c in DEPTH_COLUMNS}
+    columns = {c.key: c for c in DEPTH_COLUMNS}
     change = relative_change(rows)
     x = range(len(rows))
     figure, axis = plt.subplots(figsize=(6.4, 4.0), dpi=120)
     for key in PLOTTED:
-        style = "-o" if key.startswith("a") else "--s"  # higher-is-better solid, lower-is-better dashed
-        axis.plot(x, [c[key] for c in change], style, label=labels[key])
+        higher = columns[key].better == "higher"
+        label = f"{columns[key].header} ({'higher' if higher else 'lower'} is better)"
+        axis.plot(x, [c[key] for c in change], "-o" if higher else "--s", label=label)
     axis.axhline(0.0, color="grey", linewidth=0.8)
     axis.set_xticks(list(x), [r["resolution"] for r in rows])
     axis.set_xlabel("input resolution")
