@@ -224,7 +224,7 @@ def test_odometry_table_trains_both_stages_and_writes_table_2(tmp_path, monkeypa
     output = tmp_path / "results" / "odometry"
     status = odometry_table.main([
         "--runs-dir", str(tmp_path / "runs"), "--output", str(output), "--no-progress", *tiny,
-        "data.world.odometry_frames=30", "resolution=128x64", "trainer.max_steps=1", "data.batch_size=2",
+        "pose.data.world.odometry_frames=30", "resolution=128x64", "trainer.max_steps=1", "data.batch_size=2",
         "model.depth_net.width_multiplier=0.25", "report_baseline=false", "eval.segment_lengths=[10,20]",
     ])
     assert status == 0
@@ -240,8 +240,11 @@ def test_odometry_table_trains_both_stages_and_writes_table_2(tmp_path, monkeypa
     # Odometry data has no depth ground truth: the pose run skips the depth test instead of failing in it.
     assert record["pose"]["test"] == {} and record["pose"]["constant_depth_baseline"] is None
     # The pose stage starts from the stereo run's checkpoint and its trajectories are in KITTI format.
-    assert f"init_from={portable_path(record['stereo']['checkpoint'])}" in json.loads(
-        (Path(record["pose_run"]) / "table_run.json").read_text())["overrides"]
+    pose_overrides = json.loads((Path(record["pose_run"]) / "table_run.json").read_text())["overrides"]
+    stereo_overrides = json.loads((Path(record["stereo_run"]) / "table_run.json").read_text())["overrides"]
+    assert f"init_from={portable_path(record['stereo']['checkpoint'])}" in pose_overrides
+    # pose.KEY=VALUE reaches the pose stage only.
+    assert "data.world.odometry_frames=30" in pose_overrides and not any("odometry_frames" in o for o in stereo_overrides)
     trajectory = (Path(record["pose_run"]) / "eval_odometry" / "trajectories" / "11.txt").read_text().splitlines()
     assert len(trajectory) == 30 and all(len(line.split()) == 12 for line in trajectory)
     assert output.with_name("odometry_11.png").read_bytes()[:4] == b"\x89PNG"

@@ -10,6 +10,7 @@ Writes ``<output>.md`` / ``.tex`` (a row per sequence, then the averages), ``.js
 ``<output>_<seq>.png`` (the plots).
 
     python experiments/odometry_table.py [--data D] [--stereo-data D] [--resolution R] [KEY=VALUE ...]
+        [pose.KEY=VALUE ...]   (overrides of the pose stage only, e.g. pose.trainer.max_epochs=80)
 """
 
 from __future__ import annotations
@@ -70,6 +71,9 @@ def evaluate_pose_run(run_dir: Path, checkpoint: str, protocol: dict[str, Any], 
 def odometry_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, progress: bool = True) -> dict[str, Any] | None:
     """Train or reuse the stereo and pose runs, evaluate the pose run; ``None`` in a dry run."""
     runtime = [] if progress else ["progress_bar=false"]
+    # pose.KEY=VALUE: for the pose stage only (e.g. pose.trainer.max_epochs=80); the rest go to both stages.
+    pose_only = [o.removeprefix("pose.") for o in extra if o.startswith("pose.")]
+    extra = [o for o in extra if not o.startswith("pose.")]
     stereo = merge_overrides(
         [f"experiment={cfg.stereo_experiment}", f"data={cfg.stereo_data}", f"resolution={cfg.resolution}",
          f"trainer={cfg.trainer}"],
@@ -87,6 +91,7 @@ def odometry_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, 
         data_overrides,
         schedule_overrides(cfg.schedule, cfg.trainer, "pose"),
         extra,
+        pose_only,
     )
     if dry_run and stereo_metrics is None:
         log.info("[2/3] pose stage (after the stereo run)")
