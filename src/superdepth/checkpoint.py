@@ -23,6 +23,7 @@ __all__ = [
     "initialise_from_checkpoint",
     "load_checkpoint",
     "load_module",
+    "resolve_device",
     "saved_config",
 ]
 
@@ -65,6 +66,11 @@ def saved_config(checkpoint: dict[str, Any], path: str | Path = "<checkpoint>") 
             f"checkpoint {path}: no '{CONFIG_KEY}' entry with the run config; it was not written by superdepth.train"
         )
     return OmegaConf.create(entry["config"])
+
+
+def resolve_device(name: str | None) -> torch.device:
+    """The ``device=`` of the entry points: ``name``, or cuda when available, else cpu."""
+    return torch.device(name or ("cuda" if torch.cuda.is_available() else "cpu"))
 
 
 def load_module(path: str | Path, map_location: str | torch.device = "cpu") -> tuple[Any, DictConfig]:

@@ -36,7 +36,7 @@ from omegaconf import DictConfig, OmegaConf
 from superdepth.config import CONF_DIR, quiet_known_warnings
 from superdepth.report import METRIC_KEYS
 
-__all__ = ["evaluate_depth", "evaluation_device", "main"]
+__all__ = ["evaluate_depth", "main"]
 
 log = logging.getLogger(__name__)
 
@@ -55,22 +55,17 @@ def _data_config(cfg: DictConfig, run_cfg: DictConfig | None) -> DictConfig:
     return data
 
 
-def evaluation_device(cfg: DictConfig) -> torch.device:
-    """``cfg.device``, or cuda when available, else cpu."""
-    return torch.device(cfg.get("device") or ("cuda" if torch.cuda.is_available() else "cpu"))
-
-
 def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
     """Score a checkpoint (or a predictions file) on the test split; returns what ``depth_metrics.json`` holds."""
     from rich.progress import track
 
-    from superdepth.checkpoint import load_module
+    from superdepth.checkpoint import load_module, resolve_device
     from superdepth.data.kitti.export_gt import read_gt_npz_item
     from superdepth.metrics.depth import DepthMetrics
 
     if (cfg.checkpoint is None) == (cfg.predictions is None):
         raise ValueError("evaluate: give exactly one of checkpoint=PATH and predictions=PATH.npz")
-    device = evaluation_device(cfg)
+    device = resolve_device(cfg.get("device"))
     module, run_cfg = (load_module(cfg.checkpoint, map_location=device) if cfg.checkpoint is not None else (None, None))
     datamodule = hydra.utils.instantiate(_data_config(cfg, run_cfg))
     datamodule.prepare_data()

@@ -287,15 +287,13 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
     """
     import hydra
 
-    from superdepth.checkpoint import load_module
+    from superdepth.checkpoint import load_module, resolve_device
     from superdepth.data.kitti.odometry import OdometrySequence, read_poses
     from superdepth.metrics.odometry import absolute_trajectory_error, kitti_odometry_errors, relative_to_first
 
     if (cfg.checkpoint is None) == (cfg.predictions is None):
         raise ValueError("evaluate: give exactly one of checkpoint=PATH and predictions=FOLDER (of XX.txt poses)")
-    from superdepth.evaluate import evaluation_device
-
-    device = evaluation_device(cfg)
+    device = resolve_device(cfg.get("device"))
     module, run_cfg = (load_module(cfg.checkpoint, map_location=device) if cfg.checkpoint is not None else (None, None))
     if module is not None:
         _pose_stage_module(module, str(cfg.checkpoint))

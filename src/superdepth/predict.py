@@ -338,11 +338,11 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
     from rich.progress import Progress
 
     from superdepth import viz
-    from superdepth.checkpoint import load_module
+    from superdepth.checkpoint import load_module, resolve_device
 
     every_n_frames, max_frames = cfg.every_n_frames, cfg.max_frames
     _check_frame_selection(every_n_frames, max_frames)  # before the model loads, not at the first video
-    device = torch.device(cfg.device or ("cuda" if torch.cuda.is_available() else "cpu"))
+    device = resolve_device(cfg.device)
     module, run_cfg = load_module(cfg.checkpoint, map_location=device)
     module.eval_post_process = bool(cfg.post_process)
     height, width = int(run_cfg.resolution.height), int(run_cfg.resolution.width)

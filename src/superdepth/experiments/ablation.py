@@ -17,8 +17,8 @@ from typing import Any, Sequence
 
 from omegaconf import DictConfig, OmegaConf
 
-from superdepth.experiments.cli import merge_overrides, output_paths, run_driver, schedule_overrides
-from superdepth.experiments.runs import evaluate_run, portable_path, run_dir_for, train_or_reuse
+from superdepth.experiments.cli import group_overrides, merge_overrides, output_paths, run_driver, schedule_overrides
+from superdepth.experiments.runs import evaluate_run, portable_path, run_dir_for, run_record, train_or_reuse
 from superdepth.experiments.tables import DEPTH_COLUMNS, Column, latex_table, markdown_table
 
 __all__ = ["ABLATION_COLUMNS", "ablation_runs", "main", "write_ablation_table"]
@@ -41,12 +41,7 @@ def ablation_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, 
     rows = []
     variants = list(cfg.variants)
     for number, variant in enumerate(variants, start=1):
-        base = [
-            f"experiment={variant.experiment}",
-            f"data={cfg.data}",
-            f"resolution={cfg.resolution}",
-            f"trainer={cfg.trainer}",
-        ]
+        base = group_overrides(variant.experiment, cfg.data, cfg.resolution, cfg.trainer)
         init = []
         if variant.get("init_from"):
             if variant.init_from not in finished:
@@ -70,11 +65,8 @@ def ablation_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, 
             rows.append(row)
             continue
         evaluation = evaluate_run(run_dir, metrics["checkpoint"], OmegaConf.to_container(cfg.evaluation), progress)
-        row.update(
-            resolution=metrics["config"]["resolution"], checkpoint=metrics["checkpoint"],
-            global_step=metrics["global_step"], wall_time_s=metrics["wall_time_s"],
-            constant_depth_baseline=metrics.get("constant_depth_baseline"), **evaluation["metrics"],
-        )
+        row.update(run_record(metrics), constant_depth_baseline=metrics.get("constant_depth_baseline"),
+                   **evaluation["metrics"])
         rows.append(row)
     return rows
 

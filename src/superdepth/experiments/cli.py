@@ -18,6 +18,7 @@ __all__ = [
     "add_common_arguments",
     "apply_eval_overrides",
     "configure_logging",
+    "group_overrides",
     "load_table_config",
     "merge_overrides",
     "output_paths",
@@ -57,6 +58,11 @@ def load_table_config(name: str, args: argparse.Namespace, keys: Sequence[str]) 
         if value is not None:
             OmegaConf.update(cfg, key, value, force_add=True)
     return cfg
+
+
+def group_overrides(experiment: str, data: str, resolution: str, trainer: str) -> list[str]:
+    """The config-group choices every driver's run starts from."""
+    return [f"experiment={experiment}", f"data={data}", f"resolution={resolution}", f"trainer={trainer}"]
 
 
 def override_key(override: str) -> str:

@@ -24,11 +24,11 @@ from typing import Any, Sequence
 
 from omegaconf import DictConfig, OmegaConf
 
-from superdepth.experiments.cli import merge_overrides, output_paths, run_driver, schedule_overrides
-from superdepth.experiments.runs import portable_path, run_dir_for, train_or_reuse
+from superdepth.experiments.cli import group_overrides, merge_overrides, output_paths, run_driver, schedule_overrides
+from superdepth.experiments.runs import evaluate_run, portable_path, run_dir_for, train_or_reuse
 from superdepth.experiments.tables import Column, latex_table, markdown_table
 
-__all__ = ["ODOMETRY_COLUMNS", "evaluate_pose_run", "main", "odometry_rows", "odometry_runs"]
+__all__ = ["ODOMETRY_COLUMNS", "main", "odometry_rows", "odometry_runs"]
 
 log = logging.getLogger(__name__)
 
@@ -44,30 +44,6 @@ ODOMETRY_COLUMNS = (
 AVERAGE_LABELS = (("train", "Train avg"), ("test", "Test avg"), ("overall", "Overall avg"))
 
 
-def evaluate_pose_run(run_dir: Path, checkpoint: str, protocol: dict[str, Any], progress: bool) -> dict[str, Any]:
-    """``task=odometry`` of ``checkpoint`` into ``<run_dir>/eval_odometry``; reused when it scored the same
-    checkpoint under the same protocol."""
-    from hydra import compose, initialize_config_dir
-
-    from superdepth.config import CONF_DIR
-    from superdepth.evaluate_odometry import evaluate_odometry
-
-    output_dir = run_dir / "eval_odometry"
-    result_path = output_dir / "odometry_metrics.json"
-    if result_path.is_file():
-        previous = json.loads(result_path.read_text())
-        same = all(previous.get("protocol", {}).get(k) == v for k, v in protocol.items())
-        if previous.get("source") == str(checkpoint) and same:
-            return previous
-    overrides = ["task=odometry", f"checkpoint={checkpoint}", f"output_dir={output_dir}",
-                 f"progress_bar={str(progress).lower()}", "plots=true"]
-    overrides += [f"{k}={v if not isinstance(v, list) else '[' + ','.join(str(x) for x in v) + ']'}"
-                  for k, v in protocol.items()]
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("eval", overrides=overrides)
-    return evaluate_odometry(cfg)
-
-
 def odometry_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, progress: bool = True) -> dict[str, Any] | None:
     """Train or reuse the stereo and pose runs, evaluate the pose run; ``None`` in a dry run."""
     runtime = [] if progress else ["progress_bar=false"]
@@ -75,8 +51,7 @@ def odometry_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, 
     pose_only = [o.removeprefix("pose.") for o in extra if o.startswith("pose.")]
     extra = [o for o in extra if not o.startswith("pose.")]
     stereo = merge_overrides(
-        [f"experiment={cfg.stereo_experiment}", f"data={cfg.stereo_data}", f"resolution={cfg.resolution}",
-         f"trainer={cfg.trainer}"],
+        group_overrides(cfg.stereo_experiment, cfg.stereo_data, cfg.resolution, cfg.trainer),
         schedule_overrides(cfg.schedule, cfg.trainer, "stereo"),
         extra,
     )
@@ -86,8 +61,8 @@ def odometry_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, 
     init = portable_path(stereo_metrics["checkpoint"]) if stereo_metrics else f"<best checkpoint of {stereo_dir}>"
     data_overrides = [str(o) for o in (cfg.get("data_overrides") or {}).get(cfg.data, [])]
     pose = merge_overrides(
-        [f"experiment={cfg.pose_experiment}", f"data={cfg.data}", f"resolution={cfg.resolution}",
-         f"trainer={cfg.trainer}", f"init_from={init}"],
+        group_overrides(cfg.pose_experiment, cfg.data, cfg.resolution, cfg.trainer),
+        [f"init_from={init}"],
         data_overrides,
         schedule_overrides(cfg.schedule, cfg.trainer, "pose"),
         extra,
@@ -103,7 +78,8 @@ def odometry_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, 
     if dry_run:
         return None
     log.info("[3/3] odometry evaluation of %s", pose_metrics["checkpoint"])
-    evaluation = evaluate_pose_run(pose_dir, pose_metrics["checkpoint"], OmegaConf.to_container(cfg.evaluation), progress)
+    evaluation = evaluate_run(pose_dir, pose_metrics["checkpoint"], OmegaConf.to_container(cfg.evaluation), progress,
+                              task="odometry")  # conf/eval.yaml's plots: true writes the plots copied below
     return {"stereo_run": str(stereo_dir), "pose_run": str(pose_dir), "stereo": stereo_metrics, "pose": pose_metrics,
             "evaluation": evaluation}
 

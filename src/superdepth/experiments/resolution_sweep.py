@@ -18,8 +18,8 @@ from typing import Any, Sequence
 
 from omegaconf import DictConfig, OmegaConf
 
-from superdepth.experiments.cli import merge_overrides, output_paths, run_driver, schedule_overrides
-from superdepth.experiments.runs import evaluate_run, run_dir_for, train_or_reuse
+from superdepth.experiments.cli import group_overrides, merge_overrides, output_paths, run_driver, schedule_overrides
+from superdepth.experiments.runs import evaluate_run, run_dir_for, run_record, train_or_reuse
 from superdepth.experiments.tables import DEPTH_COLUMNS, Column, latex_table, markdown_table
 
 __all__ = ["SWEEP_COLUMNS", "parse_resolutions", "plot_relative_change", "relative_change", "main", "sweep_runs"]
@@ -58,8 +58,8 @@ def sweep_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, pro
     upsampler = [f"upsampler={cfg.upsampler}"] if cfg.get("upsampler") else []
     rows = []
     for number, resolution in enumerate(resolutions, start=1):
-        # Same order as the ablation driver's, so the shared point has the same overrides and run folder.
-        base = [f"experiment={cfg.experiment}", f"data={cfg.data}", f"resolution={resolution}", f"trainer={cfg.trainer}"]
+        # The ablation driver's own, so the shared point has the same overrides and run folder.
+        base = group_overrides(cfg.experiment, cfg.data, resolution, cfg.trainer)
         overrides = merge_overrides(base, upsampler, schedule_overrides(cfg.schedule, cfg.trainer, "stereo"), extra)
         run_dir = run_dir_for(cfg.runs_dir, str(cfg.experiment), overrides)
         log.info("[%d/%d] %s: %s", number, len(resolutions), resolution, run_dir)
@@ -67,10 +67,7 @@ def sweep_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, pro
         row: dict[str, Any] = {"resolution": resolution, "run_dir": str(run_dir), "overrides": overrides}
         if metrics is not None and not dry_run:
             evaluation = evaluate_run(run_dir, metrics["checkpoint"], OmegaConf.to_container(cfg.evaluation), progress)
-            row.update(
-                resolution=metrics["config"]["resolution"], checkpoint=metrics["checkpoint"],
-                global_step=metrics["global_step"], wall_time_s=metrics["wall_time_s"], **evaluation["metrics"],
-            )
+            row.update(run_record(metrics), **evaluation["metrics"])
         rows.append(row)
     return rows
 

@@ -28,6 +28,7 @@ __all__ = [
     "RunFailedError",
     "evaluate_run",
     "portable_path",
+    "run_record",
     "run_dir_for",
     "run_key",
     "train_command",
@@ -124,26 +125,52 @@ def _override_value(value: Any) -> str:
         return "null"
     if isinstance(value, bool):
         return str(value).lower()
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_override_value(v) for v in value) + "]"
     return str(value)
 
 
-def evaluate_run(run_dir: str | Path, checkpoint: str | Path, protocol: Mapping[str, Any], progress: bool = True) -> dict[str, Any]:
-    """Depth metrics of ``checkpoint`` under ``protocol`` (keys of ``conf/eval.yaml``: crop, max_depth, ...),
-    written to ``<run_dir>/eval/depth_metrics.json``; reused when that file has the same checkpoint and protocol."""
+# Per evaluation task: the folder in the run dir, the result file, the function of superdepth.evaluate*.
+_EVALUATIONS = {
+    "depth": ("eval", "depth_metrics.json", "superdepth.evaluate:evaluate_depth"),
+    "odometry": ("eval_odometry", "odometry_metrics.json", "superdepth.evaluate_odometry:evaluate_odometry"),
+}
+
+
+def evaluate_run(
+    run_dir: str | Path, checkpoint: str | Path, protocol: Mapping[str, Any], progress: bool = True, task: str = "depth"
+) -> dict[str, Any]:
+    """``superdepth-eval task=<task>`` of ``checkpoint`` under ``protocol`` (keys of ``conf/eval.yaml``: crop,
+    max_depth, align, ...), written to ``<run_dir>/eval`` (depth) or ``<run_dir>/eval_odometry``; reused when its
+    result file scored the same checkpoint under the same protocol."""
+    import importlib
+
     from hydra import compose, initialize_config_dir
 
     from superdepth.config import CONF_DIR
-    from superdepth.evaluate import evaluate_depth
 
-    output_dir = Path(run_dir) / "eval"
-    result_path = output_dir / "depth_metrics.json"
+    if task not in _EVALUATIONS:
+        raise ValueError(f"evaluate_run: task must be one of {sorted(_EVALUATIONS)}, got {task!r}")
+    folder, result_name, function = _EVALUATIONS[task]
+    output_dir = Path(run_dir) / folder
+    result_path = output_dir / result_name
     if result_path.is_file():
         previous = _read_json(result_path)
         same_protocol = all(previous.get("protocol", {}).get(k) == v for k, v in protocol.items())
         if previous.get("source") == str(checkpoint) and same_protocol:
             return previous
-    overrides = [f"checkpoint={checkpoint}", f"output_dir={output_dir}", f"progress_bar={str(progress).lower()}"]
+    overrides = [f"task={task}", f"checkpoint={checkpoint}", f"output_dir={output_dir}",
+                 f"progress_bar={str(progress).lower()}"]
     overrides += [f"{k}={_override_value(v)}" for k, v in protocol.items()]
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=overrides)
-    return evaluate_depth(cfg)
+    module_name, name = function.split(":")
+    return getattr(importlib.import_module(module_name), name)(cfg)
+
+
+def run_record(metrics: Mapping[str, Any]) -> dict[str, Any]:
+    """What a table row keeps of a run's ``metrics.json``: resolution, checkpoint, steps, wall time."""
+    return {
+        "resolution": metrics["config"]["resolution"], "checkpoint": metrics["checkpoint"],
+        "global_step": metrics["global_step"], "wall_time_s": metrics["wall_time_s"],
+    }
