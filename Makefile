@@ -22,10 +22,12 @@ help:
 	@echo "make bench    throughput and memory per up-sampler / resolution / precision (results/bench.md)"
 	@echo "make ablation-table      the paper's Table 1 (4 variants) -> results/ablation.{md,tex,json}"
 	@echo "make resolution-sweep    the paper's Fig. 3 (metrics vs resolution) -> results/resolution_sweep.{md,tex,json,png}"
-	@echo "make odometry-table      the paper's Table 2 (pose stage) -> results/odometry.{md,tex,json}"
+	@echo "make odometry-table      the paper's Table 2 (pose stage and constant-velocity baseline) -> results/odometry.{md,tex,json}"
 	@echo "                         DATA= RES= TRAINER= choose the setting (default: synthetic world, CPU sizes, cpu);"
 	@echo "                         e.g. DATA=kitti_eigen RES=1024x384 TRAINER=ddp_8xv100 for the paper's;"
-	@echo "                         odometry-table: DATA=kitti_odometry STEREO_DATA=kitti_eigen; ARGS=\"k=v ...\" for every run"
+	@echo "                         odometry-table: DATA= is the evaluation data (synthetic_odometry, kitti_odometry: the"
+	@echo "                         paper's, kitti_odometry_sfmlearner), STEREO_DATA= POSE_DATA= override its stages' data"
+	@echo "                         (conf/tables/odometry.yaml); ARGS=\"k=v ...\" for every run"
 	@echo "make install  create $(VENV) and install superdepth editable with its dev extra"
 
 $(STAMP): pyproject.toml
@@ -55,6 +57,7 @@ RES         ?=
 RESOLUTIONS ?=
 TRAINER     ?=
 STEREO_DATA ?=
+POSE_DATA   ?=
 TABLE_FLAGS  = $(if $(DATA),--data $(DATA)) $(if $(TRAINER),--trainer $(TRAINER))
 
 ablation-table: $(STAMP)
@@ -64,7 +67,8 @@ resolution-sweep: $(STAMP)
 	$(PY) experiments/resolution_sweep.py $(TABLE_FLAGS) $(if $(RESOLUTIONS),--resolutions "$(RESOLUTIONS)") $(ARGS)
 
 odometry-table: $(STAMP)
-	$(PY) experiments/odometry_table.py $(TABLE_FLAGS) $(if $(STEREO_DATA),--stereo-data $(STEREO_DATA)) $(if $(RES),--resolution $(RES)) $(ARGS)
+	$(PY) experiments/odometry_table.py $(TABLE_FLAGS) $(if $(STEREO_DATA),--stereo-data $(STEREO_DATA)) \
+		$(if $(POSE_DATA),--pose-data $(POSE_DATA)) $(if $(RES),--resolution $(RES)) $(ARGS)
 
 clean-venv:
 	rm -rf $(VENV)

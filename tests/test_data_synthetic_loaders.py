@@ -149,6 +149,22 @@ def test_temporal_context_warps_onto_the_target_with_ground_truth_pose(world):
         s["gt_depth"] = torch.from_numpy(layout.gt_depth(s["drive"], 3, int(s["frame"]), "dense_png")[:, ::-1].copy())[None]
     flipped_with_pose, flipped_without = _temporal_errors(torch.utils.data.default_collate(samples))
     assert flipped_with_pose < 0.7 * flipped_without
+    # flip_mode=mirror (the pose stage on a frozen depth net) mirrors the left camera's triplet without the swap:
+    # no partner images of the context frames are loaded, and the mirrored context warps onto the mirrored target
+    # with the mirrored pose just as well.
+    mirrored = KittiRawDataset(world / "raw", _split(world, "all"), height=H, width=W, context_offsets=(-1, 1),
+                               flip_probability=1.0, flip_mode="mirror")
+    assert not mirrored.context_stereo and flipped.context_stereo
+    samples = [mirrored[i] for i in range(len(mirrored))]
+    assert all(bool(s["mirrored"]) and int(s["camera"]) == 2 and "context_stereo" not in s for s in samples)
+    torch.testing.assert_close(samples[0]["image"], dataset[0]["image"].flip(-1))
+    for s in samples:
+        s["gt_depth"] = torch.from_numpy(layout.gt_depth(s["drive"], 2, int(s["frame"]), "dense_png")[:, ::-1].copy())[None]
+    mirrored_with_pose, mirrored_without = _temporal_errors(torch.utils.data.default_collate(samples))
+    assert mirrored_with_pose < 0.7 * mirrored_without
+    assert mirrored_with_pose == pytest.approx(with_pose, rel=0.1)
+    with pytest.raises(ValueError, match="flip_mode"):
+        KittiRawDataset(world / "raw", _split(world, "all"), height=H, width=W, flip_mode="swapped")
 
 
 def test_odometry_poses_agree_with_raw_oxts_poses(world, info):

@@ -1,10 +1,13 @@
 """Odometry evaluation (task=odometry): ground truth scores zero, known drifts score their analytic errors, the
-pose net's motions are chained in the right direction, and a real pose-stage checkpoint runs end to end."""
+pose net's motions are chained in the right direction, the constant-velocity baseline scores its analytic errors,
+and a real pose-stage checkpoint runs end to end."""
 
 from __future__ import annotations
 
 import json
+import logging
 import math
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -19,7 +22,13 @@ from torch import nn
 from superdepth.checkpoint import CheckpointError
 from superdepth.config import CONF_DIR
 from superdepth.data.kitti.odometry import OdometrySequence, read_poses
-from superdepth.evaluate_odometry import evaluate_odometry, predict_trajectory, write_kitti_poses
+from superdepth.evaluate_odometry import (
+    constant_velocity_trajectory,
+    evaluate_odometry,
+    mean_motion,
+    predict_trajectory,
+    write_kitti_poses,
+)
 from superdepth.geometry.pose import matrix_to_log_quaternion
 from superdepth.metrics.odometry import kitti_odometry_errors, relative_to_first
 from superdepth.networks.posenet import PoseOutput
@@ -86,6 +95,10 @@ def _eval_cfg(tree: Path, out: Path, *overrides: str):
 def test_ground_truth_poses_score_zero_through_the_cli(tree, tmp_path, monkeypatch, capsys):
     from superdepth.evaluate import main
 
+    # Hydra's main points the root logger at this test's captured stdout; give the later tests theirs back.
+    root_logger = logging.getLogger()
+    monkeypatch.setattr(root_logger, "handlers", list(root_logger.handlers))
+    monkeypatch.setattr(root_logger, "level", root_logger.level)
     # The console script's own entry function, in-process (a subprocess would spend seconds importing torch).
     monkeypatch.setattr(sys, "argv", [
         "superdepth-eval", "task=odometry", f"predictions={tree / 'poses'}", "data=kitti_odometry",
@@ -140,10 +153,108 @@ def test_known_drifts_score_their_analytic_errors(tree, tmp_path):
     assert averages["train"]["t_rel"] == result["sequences"]["00"]["t_rel"]
     assert averages["test"]["r_rel"] == result["sequences"]["01"]["r_rel"]
     assert averages["overall"]["t_rel"] == pytest.approx(np.mean([e["t_rel"] for e in result["sequences"].values()]))
-    table = (tmp_path / "out" / "odometry_table.md").read_text().splitlines()
+    table = (tmp_path / "out" / "odometry_table.md").read_text().split("\n\n")[0].splitlines()
     assert [row.split("|")[1].strip() for row in table[2:]] == ["00", "01", "**Train avg**", "**Test avg**",
                                                                 "**Overall avg**"]
     assert f"{result['sequences']['00']['t_rel']:.2f}" in table[2]
+    # The model's columns, then the constant-velocity baseline's (the mean motion of train sequence 00).
+    assert table[0] == ("| Seq | split | model t_rel (%) | model r_rel (°/100 m) | model ATE (m) | const. vel. t_rel (%) "
+                        "| const. vel. r_rel (°/100 m) | const. vel. ATE (m) |")
+    baseline = result["baselines"]["constant_velocity"]
+    assert table[2].split(" | ")[5:] == [f"{baseline['sequences']['00'][k]:.2f}" for k in ("t_rel", "r_rel")] + [
+        f"{baseline['sequences']['00']['ate']:.2f} |"]
+
+
+# The constant-velocity baseline.
+CONSTANT_FRAMES = {"00": 150, "01": 231}  # both 0.9 m and 0.01 rad of yaw per frame: 00 train, 01 test
+STOP_AND_GO_FRAMES = 231  # sequence 02: 2 m, 0 m, 2 m, 0 m, ... straight ahead (230 m)
+WRONG_SPEED_M = 1.5  # sequence 03: 1.5 m per frame straight ahead, the baseline's speed for 02
+
+
+@pytest.fixture(scope="module")
+def motion_tree(tmp_path_factory) -> Path:
+    """Sequences 00, 01 at the same constant velocity on a circle, 02 stop-and-go, 03 at a constant 1.5 m / frame."""
+    root = write_odometry_tree(tmp_path_factory.mktemp("motion") / "kitti",
+                               {**CONSTANT_FRAMES, "02": STOP_AND_GO_FRAMES, "03": 40}, *TREE_SIZE)
+    for name, frames in CONSTANT_FRAMES.items():
+        write_kitti_poses(root / "poses" / f"{name}.txt", _chain([_step(_yaw(CURVED_YAW), CURVED_STEP_M)] * (frames - 1)))
+    stop_and_go = [_step(np.eye(3), 2.0 if k % 2 == 0 else 0.0) for k in range(STOP_AND_GO_FRAMES - 1)]
+    write_kitti_poses(root / "poses" / "02.txt", _chain(stop_and_go))
+    write_kitti_poses(root / "poses" / "03.txt", _chain([_step(np.eye(3), WRONG_SPEED_M)] * 39))
+    return root
+
+
+def _baseline_cfg(tree: Path, out: Path, train: str, test: str, *overrides: str):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("eval", overrides=[
+            "task=odometry", "data=kitti_odometry", f"data.root={tree}", f"data.train_sequences={train}",
+            f"data.test_sequences={test}", f"predictions={tree / 'poses'}", f"output_dir={out}", "progress_bar=false",
+            "plots=false", *overrides,
+        ])
+
+
+def test_the_mean_motion_has_the_mean_translation_and_the_mean_rotation():
+    steps = np.stack([_step(_yaw(0.01), 1.0), _step(_yaw(0.03), 2.0)])
+    steps[1, 0, 3] = 0.5
+    motion = mean_motion(steps)
+    np.testing.assert_allclose(motion[:3, 3], [0.25, 0.0, 1.5], atol=1e-15)
+    np.testing.assert_allclose(motion[:3, :3], _yaw(0.02), atol=1e-15)  # same axis: the mean angle
+    tilted = np.stack([_step(_yaw(0.2), 1.0), _step(np.array([[1, 0, 0], [0, 0.96, -0.28], [0, 0.28, 0.96]]), 1.0)])
+    rotation = mean_motion(tilted)[:3, :3]
+    np.testing.assert_allclose(rotation @ rotation.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(rotation) == pytest.approx(1.0)
+    np.testing.assert_allclose(constant_velocity_trajectory(motion, 3)[2], motion @ motion, atol=1e-15)
+
+
+def test_the_baseline_of_a_constant_velocity_drive_is_exact(motion_tree, tmp_path):
+    result = evaluate_odometry(_baseline_cfg(motion_tree, tmp_path, "[00]", "[01]"))
+    baseline = result["baselines"]["constant_velocity"]
+    motion = baseline["motion"]
+    assert motion["train_sequences"] == ["00"] and motion["steps"] == CONSTANT_FRAMES["00"] - 1
+    np.testing.assert_allclose(motion["translation_m"], [0.0, 0.0, CURVED_STEP_M], atol=1e-9)
+    assert motion["rotation_angle_deg"] == pytest.approx(math.degrees(CURVED_YAW), rel=1e-6)
+    np.testing.assert_allclose(np.abs(motion["rotation_axis"]), [0.0, 1.0, 0.0], atol=1e-9)
+    entry = baseline["sequences"]["01"]
+    assert entry["role"] == "test" and entry["num_segments"] > 0
+    assert entry["t_rel"] < 1e-7 and entry["ate"] < 1e-9
+    # r_rel's floor: the devkit's arccos((trace - 1) / 2) turns float64 round-off of 1e-16 into 1e-8 rad.
+    assert entry["r_rel"] < 1e-5
+    assert baseline["averages"]["test"]["sequences"] == ["01"] and result["baselines_skipped"] == {}
+    np.testing.assert_allclose(read_poses(tmp_path / "baselines" / "constant_velocity" / "01.txt"),
+                               relative_to_first(read_poses(motion_tree / "poses" / "01.txt")), atol=1e-9)
+    assert json.loads((tmp_path / "odometry_metrics.json").read_text())["baselines"]["constant_velocity"]["motion"][
+        "steps"] == CONSTANT_FRAMES["00"] - 1
+
+
+def test_the_baseline_of_a_stop_and_go_drive_at_a_wrong_speed_scores_the_devkit_error(motion_tree, tmp_path):
+    result = evaluate_odometry(_baseline_cfg(motion_tree, tmp_path, "[03]", "[02]"))
+    entry = result["baselines"]["constant_velocity"]["sequences"]["02"]
+    # From an even frame (every start: step 10), the first frame beyond L (even) metres is L + 1 frames later,
+    # at L + 2 m; the baseline has gone (L + 1) * 1.5 m, and the devkit divides the difference by L.
+    errors = [abs(WRONG_SPEED_M * (length + 1) - (length + 2)) / length
+              for first in range(0, STOP_AND_GO_FRAMES, 10) for length in KITTI_LENGTHS
+              if first + length + 1 < STOP_AND_GO_FRAMES]
+    assert entry["num_segments"] == len(errors) == 13 + 3
+    assert entry["t_rel"] == pytest.approx(100.0 * np.mean(errors), rel=1e-9)
+    assert entry["r_rel"] == pytest.approx(0.0, abs=1e-9)
+    frames = np.arange(STOP_AND_GO_FRAMES)
+    assert entry["ate"] == pytest.approx(math.sqrt(np.mean((WRONG_SPEED_M * frames - 2 * np.ceil(frames / 2)) ** 2)))
+    assert result["sequences"]["02"]["t_rel"] == pytest.approx(0.0, abs=1e-9)  # the model column: the truth
+    table = (tmp_path / "odometry_table.md").read_text()
+    assert "| 02 | test | 0.00 | 0.00 | 0.00 | " + f"{entry['t_rel']:.2f} | 0.00 | {entry['ate']:.2f} |" in table
+    assert "train sequence(s) 03 (39 steps: 1.500 m and 0.000° per frame)" in table
+
+
+@pytest.mark.parametrize("train, reason", [("[]", "no train_sequences"), ("[05]", r"no .*/poses/XX\.txt for 05")])
+def test_no_train_poses_skip_the_baseline_with_the_reason(motion_tree, tmp_path, train, reason):
+    # Train sequence 05 (no folder, no poses) is not scored itself: sequences=[01].
+    result = evaluate_odometry(_baseline_cfg(motion_tree, tmp_path, train, "[01]", "sequences=[01]"))
+    written = json.loads((tmp_path / "odometry_metrics.json").read_text())
+    assert written["baselines"] == {"constant_velocity": None}
+    assert re.search(reason, written["baselines_skipped"]["constant_velocity"])
+    assert result["sequences"]["01"]["t_rel"] == pytest.approx(0.0, abs=1e-9)  # the model is still scored
+    table = (tmp_path / "odometry_table.md").read_text()
+    assert "const. vel. t_rel" not in table and "Constant-velocity baseline: skipped (" in table
 
 
 class GroundTruthPoseNet(nn.Module):
@@ -209,8 +320,14 @@ def test_a_pose_stage_checkpoint_runs_end_to_end(pose_checkpoint, tmp_path):
         np.testing.assert_allclose(values[0], np.eye(4)[:3].ravel(), atol=1e-12)
         with Image.open(tmp_path / "plots" / f"{name}.png") as plot:
             assert plot.format == "PNG" and min(plot.size) > 100
+    # The constant-velocity baseline beside the model: the mean motion of train sequence 03's 5 steps.
+    baseline = written["baselines"]["constant_velocity"]
+    assert baseline["motion"]["train_sequences"] == ["03"] and baseline["motion"]["steps"] == 5
+    assert set(baseline["sequences"]) == {"03", "04"} and baseline["sequences"]["04"]["role"] == "test"
+    assert all(math.isfinite(baseline["averages"]["overall"][k]) for k in ("t_rel", "r_rel", "ate"))
+    assert len((tmp_path / "baselines" / "constant_velocity" / "04.txt").read_text().splitlines()) == 6
     table = (tmp_path / "odometry_table.md").read_text()
-    assert "| 03 | train |" in table and "**Overall avg**" in table
+    assert "| 03 | train |" in table and "**Overall avg**" in table and "const. vel. t_rel (%)" in table
 
 
 def test_a_stereo_stage_checkpoint_is_refused_with_the_fix(pose_checkpoint, tmp_path):

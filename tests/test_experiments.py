@@ -217,8 +217,9 @@ def test_a_failing_run_stops_the_driver_with_status_1_and_names_the_run(tmp_path
 
 @pytest.mark.slow
 def test_odometry_table_trains_both_stages_and_writes_table_2(tmp_path, monkeypatch):
-    # Both stages' worlds (raw for the stereo stage, with long drives for the pose stage) go to their default
-    # folders under the cache; data.world_root would make them collide.
+    # The stereo stage's world (data=synthetic) and the pose stage's (data=synthetic_eigen, with long drives) go
+    # to their default folders under the cache; data.world_root would make them collide. The evaluation
+    # (data=synthetic_odometry) must read the pose stage's folder.
     monkeypatch.setenv("SUPERDEPTH_CACHE", str(tmp_path / "cache"))
     tiny = [o for o in tiny_world_overrides(None, drives=10, frames=4)]
     output = tmp_path / "results" / "odometry"
@@ -229,25 +230,61 @@ def test_odometry_table_trains_both_stages_and_writes_table_2(tmp_path, monkeypa
     ])
     assert status == 0
     md = output.with_suffix(".md").read_text().splitlines()
-    assert md[0] == "| Seq | Split | Length (m) | t_rel (%) | r_rel (°/100 m) | ATE (m) |"
-    assert [line.split(" | ")[:2] for line in md[2:7]] == [
-        ["| 10", "train"], ["| 11", "test"], ["| Train avg", ""], ["| Test avg", ""], ["| Overall avg", ""]]
+    assert md[0] == ("| Seq | Split | Length (m) | t_rel (%) | r_rel (°/100 m) | ATE (m) | Const. vel. t_rel (%) "
+                     "| Const. vel. r_rel (°/100 m) | Const. vel. ATE (m) |")
+    assert [line.split(" | ")[:2] for line in md[2:9]] == [
+        ["| 10", "train"], ["| 11", "train"], ["| 12", "train"], ["| 13", "test"], ["| Train avg", ""],
+        ["| Test avg", ""], ["| Overall avg", ""]]
     record = json.loads(output.with_suffix(".json").read_text())
-    sequences = record["evaluation"]["sequences"]
-    assert set(sequences) == {"10", "11"} and all(s["frames"] == 30 for s in sequences.values())
-    assert all(s["t_rel"] > 0 and s["ate"] > 0 for s in sequences.values())
-    assert record["rows"][4]["t_rel"] == pytest.approx((sequences["10"]["t_rel"] + sequences["11"]["t_rel"]) / 2)
-    # Odometry data has no depth ground truth: the pose run skips the depth test instead of failing in it.
-    assert record["pose"]["test"] == {} and record["pose"]["constant_depth_baseline"] is None
-    # The pose stage starts from the stereo run's checkpoint and its trajectories are in KITTI format.
+    # The three data choices of the default protocol, and the roles of the evaluation data.
+    assert {k: record["protocol"][k] for k in ("stereo_data", "pose_data", "data", "train_sequences", "test_sequences")} == {
+        "stereo_data": "synthetic", "pose_data": "synthetic_eigen", "data": "synthetic_odometry",
+        "train_sequences": ["10", "11", "12"], "test_sequences": ["13"]}
     pose_overrides = json.loads((Path(record["pose_run"]) / "table_run.json").read_text())["overrides"]
     stereo_overrides = json.loads((Path(record["stereo_run"]) / "table_run.json").read_text())["overrides"]
+    assert "data=synthetic" in stereo_overrides and "data=synthetic_eigen" in pose_overrides
+    # The pose stage starts from the stereo run's checkpoint.
     assert f"init_from={portable_path(record['stereo']['checkpoint'])}" in pose_overrides
-    # pose.KEY=VALUE reaches the pose stage only.
+    # pose.KEY=VALUE reaches the pose stage only, and (a world parameter) the evaluation: both read one world
+    # folder, the raw layout for training and the odometry layout for scoring.
     assert "data.world.odometry_frames=30" in pose_overrides and not any("odometry_frames" in o for o in stereo_overrides)
-    trajectory = (Path(record["pose_run"]) / "eval_odometry" / "trajectories" / "11.txt").read_text().splitlines()
+    evaluation = record["evaluation"]
+    assert evaluation["overrides"][0] == "data=synthetic_odometry" and "data.world.odometry_frames=30" in evaluation["overrides"]
+    world = Path(evaluation["data"]["root"]).parent
+    assert world.name == "160x48_10x4_seed0_odometry-True-4x30" and (world / "raw").is_dir()
+    sequences = evaluation["sequences"]
+    assert set(sequences) == {"10", "11", "12", "13"} and all(s["frames"] == 30 for s in sequences.values())
+    assert all(s["t_rel"] > 0 and s["ate"] > 0 for s in sequences.values())
+    assert record["rows"][6]["t_rel"] == pytest.approx(sum(sequences[n]["t_rel"] for n in sequences) / 4)
+    # The constant-velocity baseline beside the model: the mean motion of train drives 10-12's 3 x 29 steps.
+    baseline = evaluation["baselines"]["constant_velocity"]
+    assert baseline["motion"]["train_sequences"] == ["10", "11", "12"] and baseline["motion"]["steps"] == 87
+    assert [r["cv_t_rel"] for r in record["rows"][:4]] == [baseline["sequences"][n]["t_rel"] for n in sorted(sequences)]
+    assert record["rows"][5]["cv_ate"] == baseline["averages"]["test"]["ate"]
+    notes = output.with_suffix(".md").read_text()
+    assert ("stereo stage paper_sp on data=synthetic; pose stage paper_pose (128x64) on data=synthetic_eigen" in notes
+            and "scored on data=synthetic_odometry: train sequences 10, 11, 12 (Train avg), test sequences 13" in notes)
+    assert "no scale alignment" in notes and "Constant-velocity baseline (const. vel.)" in notes
+    assert r"CV t$_{rel}$" in output.with_suffix(".tex").read_text()
+    trajectory = (Path(record["pose_run"]) / "eval_odometry" / "trajectories" / "13.txt").read_text().splitlines()
     assert len(trajectory) == 30 and all(len(line.split()) == 12 for line in trajectory)
-    assert output.with_name("odometry_11.png").read_bytes()[:4] == b"\x89PNG"
+    assert output.with_name("odometry_13.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_odometry_table_dry_run_prints_the_three_commands_and_refuses_mixed_protocols(tmp_path, capsys, caplog):
+    assert odometry_table.main(["--runs-dir", str(tmp_path), "--dry-run", "--data", "kitti_odometry"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 3
+    assert "experiment=paper_sp data=kitti_eigen" in lines[0] and "experiment=paper_pose data=kitti_eigen" in lines[1]
+    assert "superdepth.evaluate task=odometry" in lines[2] and lines[2].endswith(" data=kitti_odometry")
+    assert not list(tmp_path.iterdir())  # nothing trained
+    # The SfMLearner split trains the pose net on 00-08: four of the paper's test sequences.
+    status = odometry_table.main(["--runs-dir", str(tmp_path), "--dry-run", "--data", "kitti_odometry",
+                                  "--pose-data", "kitti_odometry_sfmlearner"])
+    assert status == 1 and "train_sequences 00, 03, 04, 05, 07, which are test sequences of data=kitti_odometry" in caplog.text
+    # A pose world other than the evaluation's.
+    status = odometry_table.main(["--runs-dir", str(tmp_path), "--dry-run", "eval.data.world.seed=4"])
+    assert status == 1 and "their world_root patterns must name the same folder" in caplog.text
 
 
 def test_unknown_evaluation_key_is_refused_with_the_known_keys(tmp_path, caplog):

@@ -7,6 +7,7 @@ import math
 import pytest
 import torch
 
+from superdepth.geometry.pose import invert_pose, pose_vec_to_matrix
 from superdepth.losses import (
     MultiViewLoss,
     StereoLoss,
@@ -359,3 +360,117 @@ def test_multi_view_loss_rejects_bad_input() -> None:
         loss_fn(target, contexts, depth, pose, K[:1])
     with pytest.raises(ValueError, match="'mean', 'min'"):
         MultiViewLoss(reduction="sum")
+
+
+# --- MultiViewLoss: the pull of the gradient towards the true motion -------------------------------------------
+#
+# A finely textured plane seen by a target camera and a context camera that moved (forward / backward, or turned).
+# Both images are rendered exactly from the plane's texture, so the true T_target_to_context is known. Near a
+# wrong motion, dL/dmotion must point towards the true one as strongly as a reference warp that only keeps samples
+# whose whole bilinear footprint lies inside the context image: a sample in the half-pixel band at the border
+# mixes in padding, and with zero padding its gradient pushes samples inwards, i.e. towards less motion.
+
+PULL_H, PULL_W, PULL_FOCAL, PULL_DEPTH = 48, 96, 60.0, 6.0
+
+
+def _plane_texture(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """(3, ...) colour of the plane at metric plane coordinates x, y: periods of 2 px to 17 px at PULL_DEPTH."""
+    channels = []
+    for phase in (0.0, 1.3, 2.6):
+        value = 0.5 + 0.12 * torch.sin(2 * math.pi * x / 0.25 + phase) * torch.cos(2 * math.pi * y / 0.31 - phase)
+        value = value + 0.1 * torch.sin(2 * math.pi * (x + 0.7 * y) / 0.45 + 2 * phase)
+        value = value + 0.08 * torch.cos(2 * math.pi * (0.6 * x - y) / 0.21 + phase)
+        channels.append(value + 0.1 * torch.sin(2 * math.pi * x / 1.7 + phase))
+    return torch.stack(channels)
+
+
+def _pull_intrinsics() -> torch.Tensor:
+    K = torch.tensor([[PULL_FOCAL, 0.0, (PULL_W - 1) / 2], [0.0, PULL_FOCAL, (PULL_H - 1) / 2], [0.0, 0.0, 1.0]])
+    return K.double().unsqueeze(0)
+
+
+def _render_plane(T_target_to_camera: torch.Tensor) -> torch.Tensor:
+    """(1, 3, H, W) image of the plane z = PULL_DEPTH (target frame) seen by a camera at ``T_target_to_camera``."""
+    from superdepth.geometry.camera import pixel_grid
+
+    K = _pull_intrinsics()[0]
+    grid = pixel_grid(1, PULL_H, PULL_W, dtype=torch.float64).reshape(2, -1)
+    rays = torch.linalg.inv(K) @ torch.cat([grid, torch.ones_like(grid[:1])])  # camera frame, (3, H*W)
+    rotation, translation = T_target_to_camera[:3, :3], T_target_to_camera[:3, 3:]
+    # A camera point s * ray is the target point R^T (s * ray - t); it lies on the plane where its z is PULL_DEPTH.
+    directions, origin = rotation.T @ rays, -(rotation.T @ translation)
+    scale = (PULL_DEPTH - origin[2]) / directions[2]
+    points = origin + scale * directions
+    return _plane_texture(points[0], points[1]).reshape(1, 3, PULL_H, PULL_W)
+
+
+def _footprint_reference_loss(target, context, depth, pose, K, alpha: float) -> torch.Tensor:
+    """Eq. 8 with a warp that keeps only samples whose whole bilinear footprint is inside the context image."""
+    import torch.nn.functional as F
+
+    from superdepth.geometry.camera import backproject, project
+
+    points = backproject(depth, torch.linalg.inv(K)).reshape(1, 3, -1)
+    moved = pose[:, :3, :3] @ points + pose[:, :3, 3:]
+    pixels, z = project(moved.reshape(1, 3, PULL_H, PULL_W), K)
+    u, v = pixels[:, 0], pixels[:, 1]
+    keep = ((u >= 0) & (u <= PULL_W - 1) & (v >= 0) & (v <= PULL_H - 1) & (z[:, 0] > 1e-6)).unsqueeze(1).double()
+    grid = torch.stack([(2 * u + 1) / PULL_W - 1, (2 * v + 1) / PULL_H - 1], dim=-1)
+    warped = F.grid_sample(context, grid, mode="bilinear", padding_mode="border", align_corners=False)
+    error = photometric_error(target, warped, alpha)
+    return (error * keep).sum() / keep.sum()
+
+
+def _pull(loss_of: object, pose_of: object, value: float) -> float:
+    parameter = torch.tensor(value, dtype=torch.float64, requires_grad=True)
+    loss_of(pose_of(parameter)).backward()
+    return float(parameter.grad)
+
+
+def _translation_z(tz: torch.Tensor) -> torch.Tensor:
+    return pose_vec_to_matrix(torch.stack([tz * 0, tz * 0, tz]), torch.zeros(3, dtype=torch.float64)).unsqueeze(0)
+
+
+def _yaw(angle: torch.Tensor) -> torch.Tensor:
+    half = angle / 2  # a log-quaternion holds half the rotation angle
+    return pose_vec_to_matrix(torch.zeros(3, dtype=torch.float64), torch.stack([half * 0, half, half * 0])).unsqueeze(0)
+
+
+@pytest.mark.parametrize(
+    "make_pose, truth, errors",
+    [
+        # Towards t+1 the camera moved forward, target pixels flow outwards, and border samples enter the band.
+        (_translation_z, -0.9, [-0.3, -0.2, -0.1, -0.05, -0.02, 0.02, 0.05, 0.1, 0.2, 0.3]),
+        (_translation_z, 0.9, [-0.3, -0.2, -0.1, -0.05, -0.02, 0.02, 0.05, 0.1, 0.2, 0.3]),  # towards t-1
+        (_yaw, math.radians(3.0), [math.radians(e) for e in (-1.0, -0.5, -0.2, 0.2, 0.5, 1.0)]),
+        (_yaw, math.radians(-3.0), [math.radians(e) for e in (-1.0, -0.5, -0.2, 0.2, 0.5, 1.0)]),
+    ],
+    ids=["forward_t+1", "backward_t-1", "yaw_left", "yaw_right"],
+)
+def test_multi_view_gradient_pulls_towards_the_true_motion_like_a_footprint_masked_warp(make_pose, truth, errors):
+    if make_pose is _translation_z:
+        true_pose = _translation_z(torch.tensor(truth, dtype=torch.float64))
+    else:
+        true_pose = _yaw(torch.tensor(truth, dtype=torch.float64))
+    target = _render_plane(torch.eye(4, dtype=torch.float64))
+    context = _render_plane(true_pose[0])
+    depth = torch.full((1, 1, PULL_H, PULL_W), PULL_DEPTH, dtype=torch.float64)
+    K = _pull_intrinsics()
+    loss_fn = MultiViewLoss(alpha=0.05)
+    assert torch.allclose(invert_pose(invert_pose(true_pose)), true_pose)
+
+    def production(pose):
+        return loss_fn(target, context.unsqueeze(1), depth, pose.unsqueeze(1), K)[0]
+
+    def reference(pose):
+        return _footprint_reference_loss(target, context, depth, pose, K, 0.05)
+
+    for error in errors:
+        value = truth + error
+        pull, reference_pull = _pull(production, make_pose, value), _pull(reference, make_pose, value)
+        # The reference descends towards the truth: its gradient has the sign of the error.
+        assert reference_pull * error > 0, (error, reference_pull)
+        assert pull * error > 0, f"at error {error:+.4f} the gradient {pull:+.4g} points away from the true motion"
+        assert abs(pull) >= 0.5 * abs(reference_pull), (
+            f"at error {error:+.4f} the pull {pull:+.4g} is under half the footprint-masked warp's {reference_pull:+.4g}"
+        )

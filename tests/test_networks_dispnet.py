@@ -184,3 +184,20 @@ def test_initial_disparity_shifts_the_branch_logit():
     with torch.no_grad():
         finest = net(torch.rand(1, 3, 64, 128))[0]
     assert 0.005 < float(finest.mean()) < 0.06
+
+
+@pytest.mark.parametrize("upsampler", ["subpixel", "resize_conv"])
+def test_disparities_leave_bfloat16_autocast_in_float32_with_fine_steps(upsampler: str) -> None:
+    # A bfloat16 sigmoid output would hold d ~ 0.1-0.3 in steps of 2**-11 to 2**-9 of the width (0.5-2 px at
+    # 1024 px); the branch computes its sigmoid in float32, so its values are not on that grid.
+    torch.manual_seed(0)
+    net = DispNet(disp_upsampler=upsampler, width_multiplier=TINY, max_disparity=0.3)
+    with torch.no_grad():
+        for branch in net.disp_branches:
+            branch.logit_offset = 0.0  # d around 0.15: bfloat16 steps of 2**-10
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            disparities = net(torch.rand(2, 3, 64, 128))
+    for disparity in disparities:
+        assert disparity.dtype == torch.float32
+        on_bf16_grid = (disparity == disparity.to(torch.bfloat16).float()).float().mean().item()
+        assert on_bf16_grid < 0.2, on_bf16_grid

@@ -1,4 +1,4 @@
-"""PoseNet: identity at initialisation, proper rigid transforms, input contract."""
+"""PoseNet: near-identity start with live features, output scales, proper rigid transforms, input contract."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ def _frames(batch: int, num_context: int, height: int = 64, width: int = 128) ->
 
 
 def test_zero_initialised_head_gives_identity_transforms() -> None:
-    net = PoseNet(num_context=2)
+    net = PoseNet(num_context=2, head_init_std=0.0)
     target, context = _frames(3, 2)
     out = net(target, context)
     assert out.translation.shape == (3, 2, 3) and out.log_quat.shape == (3, 2, 3)
@@ -26,15 +26,52 @@ def test_zero_initialised_head_gives_identity_transforms() -> None:
 
 
 def test_zero_initialised_head_still_learns() -> None:
-    net = PoseNet(num_context=2)
+    net = PoseNet(num_context=2, head_init_std=0.0)
     target, context = _frames(1, 2)
     net(target, context).translation.sum().backward()
     assert net.pose_head.bias.grad.abs().sum() > 0 and net.pose_head.weight.grad.abs().sum() > 0
 
 
+def test_default_head_starts_near_identity_and_passes_a_gradient_to_the_encoder_at_once() -> None:
+    torch.manual_seed(0)
+    net = PoseNet(num_context=2)
+    target, context = _frames(2, 2)
+    out = net(target, context)
+    assert 0 < out.translation.abs().max() < 0.1 and out.log_quat.abs().max() < 1e-3
+    out.translation.sum().backward()
+    first_conv = net.encoder[0]
+    assert first_conv.weight.grad is not None and first_conv.weight.grad.abs().sum() > 0
+    # An exactly zero head passes nothing back to the encoder on the first step.
+    zero = PoseNet(num_context=2, head_init_std=0.0)
+    zero(target, context).translation.sum().backward()
+    assert zero.encoder[0].weight.grad is None or zero.encoder[0].weight.grad.abs().sum() == 0
+
+
+def test_encoder_init_keeps_channels_alive_and_features_input_dependent() -> None:
+    # PyTorch's default conv init (uniform weights and biases) leaves ~45-50 % of the last layer's channels dead
+    # at step 0 on these inputs and pooled features that vary by ~3 % across them; He init with zero biases:
+    # ~25-30 % dead, ~55 % variation (measured over 3 seeds).
+    torch.manual_seed(0)
+    net = PoseNet(num_context=2)
+    generator = torch.Generator().manual_seed(1)
+    # Smooth random "images" (upsampled noise), 8 different inputs.
+    frames = torch.nn.functional.interpolate(torch.rand(8, 9, 8, 16, generator=generator), size=(64, 128),
+                                             mode="bilinear", align_corners=False)
+    with torch.no_grad():
+        features = net.encoder((frames - net.input_mean) / net.input_std)
+    dead = (features.amax(dim=(0, 2, 3)) <= 0).float().mean().item()
+    pooled = features.mean(dim=(2, 3))
+    variation = (pooled.std(dim=0).mean() / pooled.abs().mean()).item()
+    assert dead < 0.4, dead
+    assert variation > 0.2, variation
+    for module in net.encoder:
+        if isinstance(module, nn.Conv2d):
+            assert torch.equal(module.bias, torch.zeros_like(module.bias))
+
+
 @pytest.mark.parametrize("num_context", [1, 2, 4])
 def test_random_outputs_are_proper_rigid_transforms(num_context: int) -> None:
-    net = PoseNet(num_context=num_context, pose_scale=1.0)
+    net = PoseNet(num_context=num_context, rotation_scale=1.0)
     nn.init.normal_(net.pose_head.weight, std=1.0)  # large rotations, up to and beyond 90 degrees
     nn.init.normal_(net.pose_head.bias, std=1.0)
     target, context = _frames(2, num_context, 32, 96)
@@ -51,21 +88,25 @@ def test_random_outputs_are_proper_rigid_transforms(num_context: int) -> None:
     torch.testing.assert_close(out.transforms, pose_vec_to_matrix(out.translation, out.log_quat))
 
 
-def test_pose_scale_scales_the_raw_output() -> None:
-    net = PoseNet(num_context=2, pose_scale=0.01)
+def test_translation_and_rotation_scales_apply_to_their_own_outputs() -> None:
+    net = PoseNet(num_context=2, translation_scale=1.0, rotation_scale=0.01)
     nn.init.normal_(net.pose_head.weight)
     target, context = _frames(1, 2)
     with torch.no_grad():
-        small = net(target, context)
-        net.pose_scale = 1.0
-        large = net(target, context)
-    torch.testing.assert_close(100 * small.translation, large.translation)
-    torch.testing.assert_close(100 * small.log_quat, large.log_quat)
+        reference = net(target, context)
+        net.translation_scale, net.rotation_scale = 0.5, 1.0
+        rescaled = net(target, context)
+    torch.testing.assert_close(0.5 * reference.translation, rescaled.translation)
+    torch.testing.assert_close(100 * reference.log_quat, rescaled.log_quat)
+    with pytest.raises(ValueError, match="translation_scale"):
+        PoseNet(translation_scale=0.0)
+    with pytest.raises(ValueError, match="head_init_std"):
+        PoseNet(head_init_std=-1.0)
 
 
 def test_context_order_is_per_frame() -> None:
     # Each context frame gets its own 6 outputs: swapping the frames changes which row is which.
-    net = PoseNet(num_context=2, pose_scale=1.0)
+    net = PoseNet(num_context=2)
     nn.init.normal_(net.pose_head.weight)
     target, context = _frames(1, 2)
     with torch.no_grad():

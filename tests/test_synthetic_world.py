@@ -19,7 +19,8 @@ from superdepth.data.synthetic import WorldError, ensure_world
 from superdepth.data.synthetic.cli import main as synth_main
 
 TINY = dict(drives=3, frames=4, width=160, height=48, seed=0, progress=False)
-ODOMETRY_TINY = {**TINY, "frames": 2, "odometry": True, "odometry_frames": 5}
+ODOMETRY_TINY = {**TINY, "frames": 2, "odometry": True, "odometry_frames": 5, "odometry_drives": 2}
+THREE_LONG_TINY = {**ODOMETRY_TINY, "odometry_drives": 3}
 DATE = "2030_01_01"
 KITTI_FOCAL_AT_1242 = 721.5377
 BASELINE = 0.54
@@ -33,6 +34,11 @@ def world(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def odometry_world(tmp_path_factory) -> Path:
     return ensure_world(tmp_path_factory.mktemp("synthetic") / "odometry_world", **ODOMETRY_TINY)
+
+
+@pytest.fixture(scope="module")
+def three_long_world(tmp_path_factory) -> Path:
+    return ensure_world(tmp_path_factory.mktemp("synthetic") / "three_long_world", **THREE_LONG_TINY)
 
 
 def parse_calib(path: Path) -> dict[str, np.ndarray]:
@@ -293,16 +299,31 @@ def test_complete_world_with_a_deleted_file_is_repaired(world, tmp_path):
     assert lost.read_bytes() == (world / lost.relative_to(target)).read_bytes()
 
 
-def test_odometry_option_adds_long_drives(odometry_world):
+def test_odometry_option_adds_long_drives(odometry_world, world):
     root = odometry_world
     info = json.loads((root / "world.json").read_text())
     assert info["frames_per_drive"] == [2, 2, 2, 5, 5]
+    assert info["spec"]["odometry_drives"] == 2
+    assert info["odometry_sequences"] == {f"{d:02d}": f"{DATE}_drive_{d + 1:04d}_sync" for d in range(5)}
     for sequence in ("03", "04"):
         assert len(read_poses(root / "odometry" / "poses" / f"{sequence}.txt")) == 5
         assert len(list((root / "odometry" / "sequences" / sequence / "image_3").glob("*.png"))) == 5
-    split_drives = {line.split()[0] for s in ("train", "val", "test")
-                    for line in (root / "splits" / "synthetic" / f"{s}_files.txt").read_text().splitlines()}
-    assert f"{DATE}/{DATE}_drive_0004_sync" not in split_drives
+    splits = {s: (root / "splits" / "synthetic" / f"{s}_files.txt").read_text().splitlines()
+              for s in ("train", "val", "test")}
+    # The first long drive is in the train split (every frame with both neighbours), as KITTI's Eigen train split
+    # holds odometry sequences' drives; the second is in no split: the held-out odometry test sequence.
+    long_train = [line for line in splits["train"] if line.startswith(f"{DATE}/{DATE}_drive_0004_sync ")]
+    assert long_train == [f"{DATE}/{DATE}_drive_0004_sync {k} l" for k in (1, 2, 3)]
+    assert splits["train"][0] == f"{DATE}/{DATE}_drive_0001_sync 0 l"  # 2-frame depth drives: every frame
+    assert not any("drive_0005_sync" in line for lines in splits.values() for line in lines)
+    assert info["splits"]["train"] == [f"{DATE}_drive_0001_sync", f"{DATE}_drive_0004_sync"]
+    # Without odometry the splits hold the depth drives only (unchanged since generator 1.2), and world.json records
+    # no long-drive parameters.
+    plain = (world / "splits" / "synthetic" / "train_files.txt").read_text()
+    assert plain == "".join(f"{DATE}/{DATE}_drive_0001_sync {k} l\n" for k in (1, 2))
+    plain_info = json.loads((world / "world.json").read_text())
+    assert "odometry_drives" not in plain_info["spec"] and "odometry_frames" not in plain_info["spec"]
+    assert plain_info["frames_per_drive"] == [4, 4, 4] and len(plain_info["odometry_sequences"]) == 3
     with pytest.raises(WorldError, match="odometry"):
         ensure_world(root, **{**TINY, "frames": 2})
 
@@ -310,12 +331,12 @@ def test_odometry_option_adds_long_drives(odometry_world):
 def renderer_poses(drive: int, frames: int, camera: int) -> np.ndarray:
     """(frames, 4, 4) the renderer's camera-`camera` poses of a drive (vehicle path @ camera mount, as render.py
     places its cameras), in KITTI odometry's world frame: the drive's first camera-0 frame."""
-    from superdepth.data.synthetic.path import drive_path
+    from superdepth.data.synthetic.path import vehicle_path
     from superdepth.data.synthetic.rig import make_rig
 
     rig = make_rig(160, 48)
     mount = {0: rig.vehicle_from_cam0, 2: rig.vehicle_from_cam2, 3: rig.vehicle_from_cam3}
-    vehicle = drive_path(0, drive, frames)
+    vehicle = vehicle_path(0, drive, frames, ODOMETRY_TINY["drives"])  # drives 3 and 4 are the long ones
     return np.linalg.inv(vehicle[0] @ rig.vehicle_from_cam0) @ vehicle @ mount[camera]
 
 
@@ -356,27 +377,208 @@ def test_odometry_poses_agree_with_the_raw_oxts_chain(odometry_world):
 
 
 def test_world_of_the_previous_generator_version_is_upgraded_in_place(world, tmp_path):
-    """A 1.1 world (same frames, camera 2's poses in poses/XX.txt) gets the new pose files without a re-render;
-    a world of any other version is rendered again from scratch."""
+    """A world without long drives of 1.2 (the same files) or 1.1 (camera 2's poses in poses/XX.txt) is upgraded
+    without a re-render; a world of any other version is rendered again from scratch."""
     import shutil
 
     from superdepth.data.synthetic import kitti_format
 
-    for version, rerendered in (("1.1", False), ("1.0", True)):
+    for version, rerendered in (("1.2", False), ("1.1", False), ("1.0", True)):
         target = tmp_path / version
         shutil.copytree(world, target)
         info = json.loads((target / "world.json").read_text())
         info["spec"]["generator_version"] = version
         (target / "world.json").write_text(json.dumps(info))
-        for drive in range(3):
-            cam2 = renderer_poses(drive, 4, 2)
-            old_poses = kitti_format.poses_text(np.linalg.inv(cam2[0]) @ cam2)
-            (target / "odometry" / "poses" / f"{drive:02d}.txt").write_text(old_poses)
-        image = target / "raw" / DATE / f"{DATE}_drive_0001_sync" / "image_02" / "data" / "0000000000.png"
-        before = image.stat().st_ino
+        if version == "1.1":
+            for drive in range(3):
+                cam2 = renderer_poses(drive, 4, 2)
+                old_poses = kitti_format.poses_text(np.linalg.inv(cam2[0]) @ cam2)
+                (target / "odometry" / "poses" / f"{drive:02d}.txt").write_text(old_poses)
+        images = sorted((target / "raw").rglob("*.png"))
+        before = [image.stat().st_ino for image in images]
         ensure_world(target, **TINY)
         assert tree_digest(target) == tree_digest(world)
-        assert (image.stat().st_ino != before) == rerendered
+        assert ([image.stat().st_ino for image in images] != before) == rerendered
+
+
+def test_odometry_world_of_version_1_2_re_renders_only_its_long_drives(odometry_world, tmp_path):
+    """1.2's long drives moved ~1 m every frame and were in no split: a 1.2 world with them keeps its depth drives'
+    frames (same inodes) and gets the new long drives, odometry files and splits."""
+    import shutil
+
+    target = tmp_path / "1.2"
+    shutil.copytree(odometry_world, target)
+    info = json.loads((target / "world.json").read_text())
+    info["spec"]["generator_version"] = "1.2"
+    del info["spec"]["odometry_drives"]  # 1.2 had no such parameter: its worlds had 2 long drives
+    (target / "world.json").write_text(json.dumps(info))
+    # What 1.2 wrote differently: other long-drive frames (and their odometry links, poses), splits without them.
+    for drive in (3, 4):
+        for path in [*(target / "raw" / DATE / f"{DATE}_drive_{drive + 1:04d}_sync").rglob("*.png"),
+                     *(target / "odometry" / "sequences" / f"{drive:02d}").rglob("*.png")]:
+            path.write_bytes(b"a frame of generator 1.2")
+        (target / "odometry" / "poses" / f"{drive:02d}.txt").write_text("1.2\n")
+    train = target / "splits" / "synthetic" / "train_files.txt"
+    train.write_text("".join(line + "\n" for line in train.read_text().splitlines() if "drive_0004" not in line))
+    depth_images = sorted(path for d in range(3)
+                          for path in (target / "raw" / DATE / f"{DATE}_drive_{d + 1:04d}_sync").rglob("*.png"))
+    before = [image.stat().st_ino for image in depth_images]
+    # Another count of long drives is another world: refused, naming the parameter, and nothing is touched.
+    files = tree_digest(target)
+    with pytest.raises(WorldError, match="odometry_drives=2.*odometry_drives=3"):
+        ensure_world(target, **THREE_LONG_TINY)
+    assert tree_digest(target) == files
+    ensure_world(target, **ODOMETRY_TINY)
+    assert tree_digest(target) == tree_digest(odometry_world)  # so the long drives were rendered again
+    assert [image.stat().st_ino for image in depth_images] == before  # and the depth drives were not
+
+
+def test_odometry_drives_sets_the_number_of_long_drives(three_long_world, odometry_world):
+    """odometry_drives=3: three long drives (long_drive_path) after the depth drives, the first two in the raw train
+    split, the last in no split (the held-out odometry test sequence); every drive is an odometry sequence whose
+    poses file chains to the driven path; and the other drives are byte for byte those of the world with two."""
+    from superdepth.data.synthetic.path import long_drive_path, vehicle_path
+    from superdepth.data.synthetic.rig import make_rig
+
+    root = three_long_world
+    info = json.loads((root / "world.json").read_text())
+    names = [f"{DATE}_drive_{d + 1:04d}_sync" for d in range(6)]
+    assert info["spec"]["odometry_drives"] == 3
+    assert info["drives"] == names and info["frames_per_drive"] == [2, 2, 2, 5, 5, 5]
+    assert info["splits"] == {"train": [names[0], names[3], names[4]], "val": [names[1]], "test": [names[2]]}
+    assert info["odometry_sequences"] == {f"{d:02d}": names[d] for d in range(6)}
+    splits = {s: (root / "splits" / "synthetic" / f"{s}_files.txt").read_text().splitlines()
+              for s in ("train", "val", "test")}
+    # The long drives' train frames keep both neighbours; the 2-frame depth drives list every frame.
+    assert splits["train"] == ([f"{DATE}/{names[0]} {k} l" for k in (0, 1)]
+                               + [f"{DATE}/{names[d]} {k} l" for d in (3, 4) for k in (1, 2, 3)])
+    assert splits["val"] == [f"{DATE}/{names[1]} {k} l" for k in (0, 1)]
+    assert splits["test"] == [f"{DATE}/{names[2]} {k} l" for k in (0, 1)]
+    assert not any(names[5] in line for lines in splits.values() for line in lines)
+
+    rig = make_rig(160, 48)
+    for drive, frames in enumerate(info["frames_per_drive"]):
+        vehicle = vehicle_path(0, drive, frames, 3)
+        if drive >= 3:
+            np.testing.assert_array_equal(vehicle, long_drive_path(0, drive, frames))
+        truth = vehicle @ rig.vehicle_from_cam0
+        poses = read_poses(root / "odometry" / "poses" / f"{drive:02d}.txt")
+        assert len(poses) == frames
+        np.testing.assert_allclose(poses[0], np.eye(4), atol=1e-9)
+        chained = [truth[0]]
+        for k in range(1, frames):
+            chained.append(chained[-1] @ np.linalg.inv(poses[k - 1]) @ poses[k])
+        np.testing.assert_allclose(np.array(chained), truth, atol=1e-6)
+        sequence = root / "odometry" / "sequences" / f"{drive:02d}"
+        assert len((sequence / "times.txt").read_text().split()) == frames
+        assert len(list((sequence / "image_3").glob("*.png"))) == frames
+        assert (sequence / "image_2" / "000001.png").read_bytes() == (
+            root / "raw" / DATE / names[drive] / "image_02" / "data" / "0000000001.png").read_bytes()
+
+    # A third long drive adds drive 6 (sequence 05) and changes nothing else but world.json and the splits.
+    two, three = tree_digest(odometry_world), tree_digest(root)
+    added = {k for k in three if names[5] in k or k.startswith(("odometry/sequences/05/", "odometry/poses/05."))}
+    assert added and not added & set(two)
+    rewritten = {"world.json", "splits/synthetic/train_files.txt"}
+    assert {k: v for k, v in three.items() if k not in added | rewritten} == {
+        k: v for k, v in two.items() if k not in rewritten}
+    with pytest.raises(WorldError, match="odometry_drives=3.*odometry_drives=2"):
+        ensure_world(root, **ODOMETRY_TINY)
+    with pytest.raises(WorldError, match="odometry_drives=2.*odometry_drives=3"):
+        ensure_world(odometry_world, **THREE_LONG_TINY)
+
+
+def test_default_count_of_long_drives_and_the_recorded_spec():
+    from superdepth.data.synthetic.world import DEFAULT_ODOMETRY_DRIVES, DEFAULT_ODOMETRY_FRAMES, WorldSpec
+
+    spec = WorldSpec(odometry=True)
+    assert DEFAULT_ODOMETRY_DRIVES == spec.odometry_drives == 4 and spec.long_drives() == [10, 11, 12, 13]
+    assert spec == WorldSpec(odometry=True, odometry_drives=4)
+    assert spec.split_drives() == {"train": [0, 1, 2, 3, 4, 5, 6, 10, 11, 12], "val": [7], "test": [8, 9]}
+    assert spec.drive_frames() == [40] * 10 + [DEFAULT_ODOMETRY_FRAMES] * 4
+    two = WorldSpec(odometry=True, odometry_drives=2)
+    assert two.long_drives() == [10, 11] and two.drive_frames() == [40] * 10 + [DEFAULT_ODOMETRY_FRAMES] * 2
+    assert two.split_drives() == {"train": [0, 1, 2, 3, 4, 5, 6, 10], "val": [7], "test": [8, 9]}
+    # Without odometry neither long-drive parameter is part of the world (its world.json is as before).
+    plain = WorldSpec()
+    assert plain.long_drives() == [] and plain.drive_frames() == [40] * 10
+    assert "odometry_drives" not in plain.to_dict() and "odometry_frames" not in plain.to_dict()
+    assert WorldSpec(odometry_drives=5).to_dict() == plain.to_dict()
+    assert spec.to_dict()["odometry_drives"] == 4
+
+
+def test_fewer_than_two_long_drives_are_refused(tmp_path, capsys):
+    from superdepth.data.synthetic.world import WorldSpec
+
+    for bad in (1, 0, -1):
+        with pytest.raises(ValueError, match=r"odometry_drives must be >= 2 \(at least one long drive in the train "
+                           r"split and one held out as the odometry test sequence\), got " + str(bad)):
+            ensure_world(tmp_path / "one", **{**ODOMETRY_TINY, "odometry_drives": bad})
+    assert not (tmp_path / "one").exists()
+    for wrong in (2.0, True, "3"):
+        with pytest.raises(TypeError, match="odometry_drives must be an int"):
+            WorldSpec(odometry=True, odometry_drives=wrong)
+    assert WorldSpec(odometry=True, odometry_drives=np.int64(3)).to_dict()["odometry_drives"] == 3
+    with pytest.raises(SystemExit):
+        synth_main(["--out", str(tmp_path / "cli"), "--odometry", "--odometry-drives", "1", "--no-progress"])
+    error = capsys.readouterr().err
+    assert "--odometry-drives" in error and "must be >= 2, got 1" in error
+    assert not (tmp_path / "cli").exists()
+
+
+def test_cli_odometry_drives_flag(tmp_path):
+    from superdepth.data.synthetic.cli import build_parser
+
+    assert build_parser().parse_args(["--out", "x"]).odometry_drives == 4
+    assert synth_main(["--out", str(tmp_path / "cli"), "--drives", "3", "--frames", "1", "--width", "32",
+                       "--height", "16", "--odometry", "--odometry-frames", "2", "--odometry-drives", "3",
+                       "--no-progress"]) == 0
+    info = json.loads((tmp_path / "cli" / "world.json").read_text())
+    assert info["complete"] is True and info["spec"]["odometry_drives"] == 3
+    assert info["frames_per_drive"] == [1, 1, 1, 2, 2, 2]
+    assert info["splits"]["train"] == [f"{DATE}_drive_{d:04d}_sync" for d in (1, 4, 5)]
+    assert sorted(info["odometry_sequences"]) == ["00", "01", "02", "03", "04", "05"]
+    assert len((tmp_path / "cli" / "odometry" / "poses" / "05.txt").read_text().splitlines()) == 2
+
+
+def test_world_json_without_odometry_drives_holds_two_long_drives(odometry_world, tmp_path):
+    """A world.json written before odometry_drives existed (1.3 worlds of this generator's first form) records no
+    count: it has 2 long drives and is reused as it is; another count is refused, naming the parameter."""
+    import shutil
+
+    target = tmp_path / "no_count"
+    shutil.copytree(odometry_world, target)
+    info = json.loads((target / "world.json").read_text())
+    del info["spec"]["odometry_drives"]
+    (target / "world.json").write_text(json.dumps(info))
+    recorded = (target / "world.json").read_text()
+    images = sorted((target / "raw").rglob("*.png"))
+    before = [image.stat().st_ino for image in images]
+    ensure_world(target, **ODOMETRY_TINY)
+    assert [image.stat().st_ino for image in images] == before
+    assert (target / "world.json").read_text() == recorded
+    with pytest.raises(WorldError, match="odometry_drives=2.*odometry_drives=3"):
+        ensure_world(target, **THREE_LONG_TINY)
+
+
+def test_preview_draws_each_drive_on_the_worlds_own_poses():
+    """The preview's poses are the world's: drive_path for a depth drive, long_drive_path for a long one (of the
+    world with its default long drives, or with --odometry-drives more)."""
+    from superdepth.data.synthetic.path import drive_path, long_drive_path
+    from superdepth.data.synthetic.preview import check_drive_frame, main, preview_poses, preview_spec
+
+    spec = preview_spec(odometry_drives=2, odometry_frames=30)
+    np.testing.assert_array_equal(preview_poses(spec, 8, 2), drive_path(0, 8, 40))
+    np.testing.assert_array_equal(preview_poses(spec, 11, 29), long_drive_path(0, 11, 30))
+    assert not np.allclose(preview_poses(spec, 11, 0)[1], drive_path(0, 11, 30)[1])
+    with pytest.raises(ValueError, match="drive must be 0 .. 11"):
+        check_drive_frame(spec, 12, 0)
+    np.testing.assert_array_equal(preview_poses(preview_spec(odometry_drives=3, odometry_frames=30), 12, 0),
+                                  long_drive_path(0, 12, 30))
+    with pytest.raises(ValueError, match="frame must be 0 .. 39 for drive 8"):
+        check_drive_frame(spec, 8, 40)
+    with pytest.raises(SystemExit):
+        main(["--drive", "14", "--out", "unused.png"])  # the default world's long drives are 10-13
 
 
 def test_oxts_positions_follow_the_poses(world):
@@ -465,16 +667,136 @@ def test_cli_renders_and_rejects_bad_arguments(tmp_path, capsys):
     assert "not empty" in capsys.readouterr().err
 
 
-def test_long_drive_is_smooth_turns_at_junctions_and_extends_short_ones():
-    from superdepth.data.synthetic.path import drive_path
+def test_depth_drives_drive_as_in_generator_1_2():
+    """The depth drives keep 1.2's path (so their frames stay byte-identical): a digest of 1.2's poses, rounded
+    to 1e-8 so that last-bit differences of a platform's sin / cos do not matter, and the same shortening rule."""
+    from superdepth.data.synthetic.path import drive_path, vehicle_path
 
-    poses = drive_path(0, 5, 1200)  # the default odometry drive length
-    steps = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)
-    assert steps.sum() > 900.0 and steps.min() > 0.3 and steps.max() < 1.15
-    yaw = np.unwrap(np.arctan2(poses[:, 1, 0], poses[:, 0, 0]))
-    assert np.abs(np.diff(yaw)).max() < np.deg2rad(7.0)  # smooth, even through junction turns
-    assert np.ptp(yaw) > np.deg2rad(80.0)  # and there are junction turns
-    pitch = np.arcsin(-poses[:, 2, 0])
-    roll = np.arctan2(poses[:, 2, 1], poses[:, 2, 2])
-    assert 0 < np.abs(pitch).max() < np.deg2rad(1.5) and 0 < np.abs(roll).max() < np.deg2rad(1.5)
-    np.testing.assert_array_equal(drive_path(0, 5, 30), poses[:30])
+    digest = hashlib.sha256()
+    for drive in range(10):
+        poses = drive_path(0, drive, 40)
+        np.testing.assert_array_equal(vehicle_path(0, drive, 40, 10), poses)
+        digest.update((np.round(poses, 8) + 0.0).tobytes())
+    assert digest.hexdigest() == "a0d68ea5b9792137da932d1638d99edc8d92da85c3cf5e36de3036fc6a86b4ee"
+    long = drive_path(0, 5, 300)
+    steps = np.linalg.norm(np.diff(long[:, :3, 3], axis=0), axis=1)
+    assert steps.min() > 0.3 and steps.max() < 1.15  # about 1 m per frame
+    np.testing.assert_array_equal(drive_path(0, 5, 30), long[:30])
+
+
+def _stops(poses: np.ndarray) -> list[tuple[int, int]]:
+    """(first frame, frames) of each run of >= 2 exactly equal consecutive poses."""
+    same = np.array([np.array_equal(a, b) for a, b in zip(poses[:-1], poses[1:])] + [False])
+    runs, k = [], 0
+    while k < len(same):
+        if same[k]:
+            start = k
+            while same[k]:
+                k += 1
+            runs.append((start, k - start + 1))
+        k += 1
+    return runs
+
+
+def test_long_drives_speed_up_slow_down_and_stop_as_a_car():
+    from superdepth.data.synthetic.path import FRAME_RATE_HZ, long_drive_path, vehicle_path
+
+    for drive in (10, 11):
+        poses = long_drive_path(0, drive, 1000)
+        np.testing.assert_array_equal(vehicle_path(0, drive, 1000, 10), poses)
+        speed = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1) * FRAME_RATE_HZ
+        assert speed.max() <= 15.0 + 1e-6 and speed.max() > 12.0  # up to ~54 km/h
+        assert 5.5 < speed.mean() < 9.5
+        assert speed[:5].min() > 5.0  # the drive starts moving
+        acceleration = np.diff(speed) * FRAME_RATE_HZ
+        assert acceleration.max() < 2.05 and acceleration.min() > -3.05  # pulling away <= 2, braking <= 3 m/s^2
+        assert acceleration.max() > 1.9 and acceleration.min() < -2.9
+        # Stops: 2-5 s of exactly equal poses (position and attitude), at least one per 1000 frames.
+        stops = _stops(poses)
+        assert stops and all(19 <= frames <= 52 for first, frames in stops if first + frames < len(poses))  # uncut
+        standing = np.zeros(len(speed), bool)
+        for first, frames in stops:
+            standing[first : first + frames - 1] = True
+        np.testing.assert_array_equal(speed == 0.0, standing)  # no motion anywhere else
+        yaw = np.unwrap(np.arctan2(poses[:, 1, 0], poses[:, 0, 0]))
+        yaw_rate = np.diff(yaw) * FRAME_RATE_HZ
+        assert np.abs(np.diff(yaw)).max() < np.deg2rad(5.0)  # smooth, even through the junction turns
+        assert np.ptp(yaw) > np.deg2rad(80.0)  # and there are junction turns
+        assert np.abs(yaw_rate * speed).max() < 2.6  # lateral acceleration <= ~2.5 m/s^2
+        slow = speed[np.abs(yaw_rate) > np.deg2rad(30.0)]  # in the turns: ~3.5 m/s right, ~4.7 m/s left
+        assert slow.size and slow.max() < 5.2
+        pitch = np.arcsin(-poses[:, 2, 0])
+        roll = np.arctan2(poses[:, 2, 1], poses[:, 2, 2])
+        assert np.deg2rad(0.5) < np.abs(pitch).max() < np.deg2rad(1.1) and 0 < np.abs(roll).max() < np.deg2rad(1.0)
+
+
+def test_long_drive_is_deterministic_and_extends_short_ones():
+    from superdepth.data.synthetic.path import long_drive_path
+
+    poses = long_drive_path(0, 11, 700)
+    np.testing.assert_array_equal(long_drive_path(0, 11, 700), poses)
+    for frames in (1, 2, 30, 400):
+        np.testing.assert_array_equal(long_drive_path(0, 11, frames), poses[:frames])
+    assert not np.allclose(long_drive_path(1, 11, 30), poses[:30])
+    assert not np.allclose(long_drive_path(0, 10, 30), poses[:30])
+    with pytest.raises(ValueError, match="frames"):
+        long_drive_path(0, 11, 0)
+
+
+def test_default_long_drives_are_long_enough_for_the_800_m_segments():
+    """Every long drive of seed 0 at the default length exceeds 1 km along camera 0's path (the devkit's segments
+    reach 800 m); computed from the path, nothing rendered."""
+    from superdepth.data.synthetic.rig import make_rig
+    from superdepth.data.synthetic.world import DEFAULT_ODOMETRY_FRAMES, WorldSpec, odometry_poses
+
+    spec = WorldSpec(odometry=True)
+    rig = make_rig(spec.width, spec.height)
+    assert spec.long_drives() == list(range(spec.drives, spec.drives + 4))
+    for drive in spec.long_drives():
+        poses = odometry_poses(spec.seed, drive, DEFAULT_ODOMETRY_FRAMES, rig, drives=spec.drives)
+        np.testing.assert_array_equal(poses, odometry_poses(spec.seed, drive, DEFAULT_ODOMETRY_FRAMES, rig))
+        assert np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1).sum() > 1000.0
+        assert len(_stops(spec.vehicle_poses(drive))) >= 2
+
+
+def test_stopped_frames_are_rendered_once_with_the_bytes_of_a_full_render(tmp_path, monkeypatch):
+    """A stop (equal consecutive poses) renders the scene once, even where a render task starts inside it; only
+    the per-frame sensor noise differs, and every file equals what render_frame gives for that frame."""
+    from superdepth.data.synthetic import kitti_format as kf
+    from superdepth.data.synthetic import world as world_module
+    from superdepth.data.synthetic.path import drive_path
+    from superdepth.data.synthetic.render import DriveScene, render_frame
+    from superdepth.data.synthetic.rig import make_rig
+
+    moving = drive_path(0, 0, 3)
+    poses = moving[[0, 1, 1, 1, 2]]  # standing still at frames 1-3
+    monkeypatch.setattr(world_module, "vehicle_path", lambda seed, drive, frames, drives: poses[:frames])
+    calls = {"render_frame": 0, "noise_free": 0}
+
+    def counting(name, function):
+        def wrapped(*args, **kwargs):
+            calls[name] += 1
+            return function(*args, **kwargs)
+        return wrapped
+
+    monkeypatch.setattr(world_module, "render_frame", counting("render_frame", world_module.render_frame))
+    monkeypatch.setattr(world_module, "_render_noise_free", counting("noise_free", world_module._render_noise_free))
+    spec = world_module.WorldSpec(drives=3, frames=5, width=48, height=16)
+    rig = make_rig(spec.width, spec.height)
+    scene = DriveScene.build(spec.seed, poses)
+    right_gain = 1.0 + spec.sensor.exposure_spread * (2.0 * np.random.default_rng([0, 4 << 20, 0]).random() - 1.0)
+    expected = {}
+    for k in range(5):
+        frame = render_frame(scene, rig, poses[k], spec.sensor, np.random.default_rng([0, 5 << 20, 0, k]), right_gain)
+        expected[k] = [kf.png_bytes(frame.left), kf.png_bytes(frame.right), kf.velodyne_bytes(frame.lidar),
+                       kf.depth_png_bytes(frame.depth_left), kf.depth_png_bytes(frame.depth_right)]
+    for todo, renders in (([0, 1, 2, 3, 4], (2, 1)), ([2, 3, 4], (1, 1)), ([3], (1, 0))):
+        calls.update(render_frame=0, noise_free=0)
+        root = tmp_path / "-".join(map(str, todo))
+        assert world_module._render_frames(root, spec, 0, 5, todo) == len(todo)
+        assert (calls["render_frame"], calls["noise_free"]) == renders
+        drive_dir = root / "raw" / DATE / f"{DATE}_drive_0001_sync"
+        for k in todo:
+            written = [path.read_bytes() for path in world_module._frame_files(drive_dir, k)[:5]]
+            assert written == expected[k], k
+    assert expected[1][0] != expected[2][0] and expected[1][2:] == expected[2][2:]  # only the noise differs

@@ -96,7 +96,7 @@ def test_one_training_step_per_upsampler(cache, upsampler):
 
 def test_one_training_step_of_the_pose_stage(cache):
     cfg = compose_train(
-        tiny_overrides(cache, "experiment=paper_pose", "init_from=null")
+        tiny_overrides(cache, "experiment=paper_pose", "data=synthetic", "init_from=null")
     )
     datamodule, module = _datamodule_and_module(cfg)
     batch = next(iter(datamodule.train_dataloader()))
@@ -104,8 +104,27 @@ def test_one_training_step_of_the_pose_stage(cache):
     loss = module.training_step(batch, 0)
     loss.backward()
     pose_grads = [p.grad for p in module.pose_net.parameters() if p.grad is not None]
-    # The output layer starts at zero, so the gradient reaches it (and only through the multi-view loss).
+    # The gradient reaches the pose net (and only through the multi-view loss).
     assert pose_grads and sum(float(g.abs().sum()) for g in pose_grads) > 0
+    assert any(p.grad is not None for p in module.depth_net.parameters())  # joint: the depth net trains too
+
+
+def test_freeze_depth_trains_the_pose_net_alone(cache):
+    cfg = compose_train(
+        tiny_overrides(cache, "experiment=paper_pose", "data=synthetic", "init_from=null", "model.freeze_depth=true")
+    )
+    datamodule, module = _datamodule_and_module(cfg)
+    batch = next(iter(datamodule.train_dataloader()))
+    loss, terms, _ = module.objective(batch)
+    assert terms and all(key.startswith("pose/") for key in terms)  # no stereo loss
+    loss.backward()
+    assert all(p.grad is None for p in module.depth_net.parameters())
+    assert sum(float(p.grad.abs().sum()) for p in module.pose_net.parameters() if p.grad is not None) > 0
+    optimizer = module.configure_optimizers()["optimizer"]
+    optimised = {id(p) for group in optimizer.param_groups for p in group["params"]}
+    assert optimised == {id(p) for p in module.pose_net.parameters()}
+    module.train()
+    assert not module.depth_net.training and module.pose_net.training
 
 
 def test_short_overfit_decreases_the_loss(cache):
@@ -260,6 +279,16 @@ def test_resolution_not_multiple_of_32_is_refused_before_any_data_is_read(tmp_pa
     cfg = compose_train(tiny_overrides(tmp_path, "resolution.width=100", "resolution.height=50"))
     with pytest.raises(ValueError, match=r"100x50 is not a multiple of 32.*nearest valid size is 96x64"):
         run(cfg, run_dir=tmp_path / "run")
+    assert not (tmp_path / "world").exists()
+
+
+def test_mirror_flips_are_refused_where_the_stereo_loss_trains(tmp_path):
+    from superdepth.train import run
+
+    for extra in ([], ["experiment=paper_pose", "data=synthetic", "init_from=null"]):
+        cfg = compose_train(tiny_overrides(tmp_path, "data.augment.flip_mode=mirror", *extra))
+        with pytest.raises(ValueError, match="flip_mode=mirror.*model.freeze_depth=true"):
+            run(cfg, run_dir=tmp_path / "run")
     assert not (tmp_path / "world").exists()
 
 

@@ -29,6 +29,9 @@ vel_depth: true
 dense_gt_root: null
 augment:
   flip_probability: 0.5
+  # swap: mirror and swap the stereo pair (the stereo loss's flip); mirror: mirror only, for the pose stage with
+  # model.freeze_depth=true (no stereo loss; two images fewer to decode per triplet).
+  flip_mode: swap
   colour:
     probability: 0.5
     gamma: [0.8, 1.2]

@@ -13,10 +13,12 @@ world:
   progress: true
   # Render processes; the output is byte-identical for any count.
   workers: 2
-  # Also render 2 long drives of odometry_frames frames (use data=synthetic_odometry for the pose stage: its
-  # folder name carries odometry_frames; this one's does not, and a world refuses a different value).
+  # Also render odometry_drives long drives of odometry_frames frames (use data=synthetic_odometry or
+  # synthetic_eigen for the pose stage: their folder name carries both numbers; this one's does not, and a world
+  # refuses a different value).
   odometry: false
-  odometry_frames: 1200
+  odometry_drives: 4
+  odometry_frames: 1550
 world_root: ${oc.env:SUPERDEPTH_CACHE,${oc.env:HOME,.}/.cache/superdepth}/synthetic_v1/${.world.width}x${.world.height}_${.world.drives}x${.world.frames}_seed${.world.seed}_odometry-${.world.odometry}
 root: ${.world_root}/raw
 split_dir: ${.world_root}/splits/synthetic
@@ -42,6 +44,9 @@ vel_depth: true
 dense_gt_root: null
 augment:
   flip_probability: 0.5
+  # swap: mirror and swap the stereo pair (the stereo loss's flip); mirror: mirror only, for the pose stage with
+  # model.freeze_depth=true (no stereo loss; two images fewer to decode per triplet).
+  flip_mode: swap
   colour:
     probability: 0.5
     gamma: [0.8, 1.2]

@@ -8,6 +8,9 @@ eval_post_process: false
 on_nonfinite: raise
 log_images_every_n_steps: 250
 channels_last: true
+# Pose stage only: train the pose net alone on the frozen depth net's disparity (fast iteration); false is the
+# paper's joint optimisation of Eq. 3 and Eq. 8.
+freeze_depth: false
 
 depth_net:
   _target_: superdepth.networks.dispnet.DispNet

@@ -73,6 +73,13 @@ def check_train_config(cfg: DictConfig) -> None:
     missing = [k for k in ("model", "data", "trainer") if k not in cfg or cfg[k] is None]
     if missing:
         raise ValueError(f"config: missing top-level key(s) {missing}; compose conf/train.yaml")
+    flip_mode = OmegaConf.select(cfg, "data.augment.flip_mode", default="swap")
+    frozen = cfg.model.get("stage") == "pose" and bool(cfg.model.get("freeze_depth"))
+    if flip_mode == "mirror" and not frozen:
+        raise ValueError(
+            "data.augment.flip_mode=mirror leaves the stereo partner on the target's left, which the stereo loss "
+            "cannot use: it is only for the pose stage with model.freeze_depth=true; use flip_mode=swap"
+        )
 
 
 def group_choices() -> dict[str, str]:

@@ -10,8 +10,14 @@ Snippets are those the pose net was trained on (the checkpoint's ``data.context_
 for the paper's 3-frame net); ``T_target_to_context`` of the ``+1`` context frame gives the motion from frame
 ``t`` to ``t + 1``, and the ``-1`` frame of target 1 fills in the first step.
 
+Beside the model, every evaluation scores the **constant-velocity baseline** with the same metrics: the mean
+ground-truth frame-to-frame motion of the data config's ``train_sequences`` (camera 0, every step of every
+train sequence with a poses file), applied at every frame of each evaluated sequence (:func:`constant_velocity_motion`).
+A model that has learned nothing beyond the average motion of its training drives scores about this.
+
 Writes into ``output_dir``: ``odometry_metrics.json``, ``odometry_table.md``, ``trajectories/XX.txt``
-(cam-to-first-cam, KITTI poses format) and ``plots/XX.png`` (top-down x-z view, prediction and GT).
+(cam-to-first-cam, KITTI poses format), ``baselines/constant_velocity/XX.txt`` (the baseline's, same format)
+and ``plots/XX.png`` (top-down x-z view: GT, prediction, baseline).
 """
 
 from __future__ import annotations
@@ -27,12 +33,18 @@ import torch
 from omegaconf import DictConfig
 
 __all__ = [
+    "constant_velocity_baseline",
+    "constant_velocity_motion",
+    "constant_velocity_note",
+    "constant_velocity_trajectory",
     "evaluate_odometry",
+    "mean_motion",
     "odometry_table_markdown",
     "plot_trajectory",
     "predict_sequence_poses",
     "predict_trajectory",
     "sequence_roles",
+    "training_motions",
     "write_kitti_poses",
 ]
 
@@ -40,6 +52,9 @@ log = logging.getLogger(__name__)
 
 ROLES = ("train", "test", "other")
 AVERAGE_ROWS = (("train", "Train avg"), ("test", "Test avg"), ("overall", "Overall avg"))
+CONSTANT_VELOCITY = "constant_velocity"
+# How the mean rotation of the baseline is taken (recorded in the json).
+ROTATION_MEAN = "chordal L2 mean: the mean of the rotation matrices projected onto SO(3) (SVD, det +1)"
 
 
 def predict_sequence_poses(
@@ -106,8 +121,10 @@ def write_kitti_poses(path: str | Path, poses: np.ndarray) -> Path:
     return path
 
 
-def plot_trajectory(path: str | Path, gt: np.ndarray, pred: np.ndarray, title: str) -> Path:
-    """Top-down view (x right, z forward, metres) of ``(N, 4, 4)`` ground-truth and predicted poses, as a PNG."""
+def plot_trajectory(path: str | Path, gt: np.ndarray, pred: np.ndarray, title: str,
+                    baseline: np.ndarray | None = None) -> Path:
+    """Top-down view (x right, z forward, metres) of ``(N, 4, 4)`` ground-truth and predicted poses, and of the
+    constant-velocity ``baseline`` when given (dashed), as a PNG."""
     import matplotlib
 
     matplotlib.use("Agg")  # files only, no display
@@ -118,6 +135,9 @@ def plot_trajectory(path: str | Path, gt: np.ndarray, pred: np.ndarray, title: s
     figure, axes = plt.subplots(figsize=(6, 6))
     axes.plot(gt[:, 0, 3], gt[:, 2, 3], color="black", linewidth=1.5, label="ground truth")
     axes.plot(pred[:, 0, 3], pred[:, 2, 3], color="tab:red", linewidth=1.2, label="prediction")
+    if baseline is not None:
+        axes.plot(baseline[:, 0, 3], baseline[:, 2, 3], color="tab:blue", linewidth=1.0, linestyle="--",
+                  label="constant velocity")
     axes.plot([gt[0, 0, 3]], [gt[0, 2, 3]], marker="o", color="black", linestyle="none", label="start")
     axes.set_xlabel("x (m)")
     axes.set_ylabel("z (m)")
@@ -149,23 +169,47 @@ def sequence_roles(
 
 
 def odometry_table_markdown(result: Mapping[str, Any], name: str = "model") -> str:
-    """Table 2 layout: one row per sequence, then the train / test / overall averages (empty where none)."""
+    """Table 2 layout: one row per sequence, then the train / test / overall averages (rows without sequences
+    are left out); the model's columns, then the constant-velocity baseline's (``const. vel.``) when it was
+    scored, and a note on the baseline's motion or why it was skipped."""
     def cell(value: float | None) -> str:
         return "–" if value is None else f"{value:.2f}"
 
-    lines = [
-        f"| Seq ({name}) | split | t_rel (%) | r_rel (°/100 m) | ATE (m) |",
-        "|---|---|---|---|---|",
-    ]
+    def cells(entry: Mapping[str, Any]) -> list[str]:
+        return [cell(entry["t_rel"]), cell(entry["r_rel"]), cell(entry["ate"])]
+
+    baseline = (result.get("baselines") or {}).get(CONSTANT_VELOCITY)
+    metrics = ("t_rel (%)", "r_rel (°/100 m)", "ATE (m)")
+    header = ["Seq", "split", *(f"{name} {m}" for m in metrics)]
+    if baseline is not None:
+        header += [f"const. vel. {m}" for m in metrics]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for sequence, entry in result["sequences"].items():
-        lines.append(f"| {sequence} | {entry['role']} | {cell(entry['t_rel'])} | {cell(entry['r_rel'])} | "
-                     f"{cell(entry['ate'])} |")
+        row = [sequence, entry["role"], *cells(entry)]
+        if baseline is not None:
+            row += cells(baseline["sequences"][sequence])
+        lines.append("| " + " | ".join(row) + " |")
     for key, label in AVERAGE_ROWS:
         average = result["averages"][key]
         if average["sequences"]:
-            lines.append(f"| **{label}** | | {cell(average['t_rel'])} | {cell(average['r_rel'])} | "
-                         f"{cell(average['ate'])} |")
-    return "\n".join(lines) + "\n"
+            row = [f"**{label}**", "", *cells(average)]
+            if baseline is not None:
+                row += cells(baseline["averages"][key])
+            lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n\n" + constant_velocity_note(result) + "\n"
+
+
+def constant_velocity_note(result: Mapping[str, Any]) -> str:
+    """One sentence on the constant-velocity baseline of an evaluation result: its motion, or why it is absent."""
+    baseline = (result.get("baselines") or {}).get(CONSTANT_VELOCITY)
+    if baseline is None:
+        reason = (result.get("baselines_skipped") or {}).get(CONSTANT_VELOCITY, "not computed")
+        return f"Constant-velocity baseline: skipped ({reason})."
+    motion = baseline["motion"]
+    return (f"Constant-velocity baseline (const. vel.): the mean ground-truth frame-to-frame motion of train "
+            f"sequence(s) {', '.join(motion['train_sequences'])} ({motion['steps']} steps: "
+            f"{motion['speed_m_per_frame']:.3f} m and {motion['rotation_angle_deg']:.3f}° per frame), applied at "
+            f"every frame.")
 
 
 def _sequence_name(sequence: str | int) -> str:
@@ -207,7 +251,19 @@ def _odometry_data_config(cfg: DictConfig, run_cfg: DictConfig | None) -> DictCo
             f"task=odometry needs data in the KITTI odometry layout (data.layout=odometry), got "
             f"layout={data.get('layout')!r}: add data=kitti_odometry (data.root=...) or data=synthetic_odometry"
         )
+    _warn_other_world(data, run_cfg)
     return data
+
+
+def _warn_other_world(data: DictConfig, run_cfg: DictConfig | None) -> None:
+    """Warn when the evaluation data is a synthetic world other than the one the checkpoint was trained on."""
+    if run_cfg is None or data.get("world") is None or run_cfg.data.get("world") is None:
+        return
+    evaluated, trained = str(data.world_root), str(run_cfg.data.world_root)
+    if evaluated != trained:
+        log.warning("the checkpoint was trained on the synthetic world in %s, but data= reads the one in %s: give "
+                    "the training run's data.world.* overrides (e.g. data.world.odometry_frames=...) to score "
+                    "the drives it was trained on", trained, evaluated)
 
 
 def _pose_stage_module(module: Any, path: str) -> Any:
@@ -275,6 +331,149 @@ def _read_prediction_file(folder: Path, name: str, num_frames: int) -> np.ndarra
     return poses
 
 
+def _project_to_so3(matrix: np.ndarray) -> np.ndarray:
+    """The rotation nearest to a ``(3, 3)`` matrix in the Frobenius norm (``U diag(1, 1, det) V^T`` of its SVD)."""
+    u, _, vt = np.linalg.svd(matrix)
+    sign = np.sign(np.linalg.det(u @ vt)) or 1.0
+    return u @ np.diag([1.0, 1.0, sign]) @ vt
+
+
+def mean_motion(relative: np.ndarray) -> np.ndarray:
+    """The mean of ``(M, 4, 4)`` rigid motions as one ``(4, 4)`` motion.
+
+    Translation: the arithmetic mean (metres). Rotation: the chordal L2 mean, the arithmetic mean of the
+    rotation matrices projected back onto SO(3) (:func:`_project_to_so3`); for rotations about one axis it is
+    the rotation by their mean angle (up to angle spreads of 180 degrees), and it needs no log map.
+    """
+    array = np.asarray(relative, dtype=np.float64)
+    if array.ndim != 3 or array.shape[1:] != (4, 4) or len(array) == 0:
+        raise ValueError(f"relative motions must have shape (M, 4, 4) with M >= 1, got {array.shape}")
+    motion = np.eye(4)
+    motion[:3, :3] = _project_to_so3(array[:, :3, :3].mean(axis=0))
+    motion[:3, 3] = array[:, :3, 3].mean(axis=0)
+    return motion
+
+
+def training_motions(root: str | Path, sequences: Sequence[str | int]) -> tuple[np.ndarray, list[str], list[str]]:
+    """Ground-truth frame-to-frame motions ``inv(P_i) @ P_{i+1}`` of camera 0 over every step of ``sequences``.
+
+    Reads ``<root>/poses/XX.txt`` only (no images). Returns ``(M, 4, 4)`` float64 motions (camera ``i + 1`` to
+    camera ``i``, metres; ``M = 0`` when none), the sequences read, and those without a poses file.
+    """
+    from superdepth.data.kitti.odometry import OdometryLayout, read_poses
+
+    layout = OdometryLayout(root)
+    motions, used, missing = [], [], []
+    for name in (_sequence_name(s) for s in sequences):
+        path = layout.poses_path(name)
+        if not path.is_file():
+            missing.append(name)
+            continue
+        poses = read_poses(path)
+        if len(poses) >= 2:
+            motions.append(np.linalg.inv(poses[:-1]) @ poses[1:])
+            used.append(name)
+    return (np.concatenate(motions) if motions else np.zeros((0, 4, 4))), used, missing
+
+
+def constant_velocity_trajectory(motion: np.ndarray, num_frames: int) -> np.ndarray:
+    """``(num_frames, 4, 4)`` poses of a camera that makes ``motion`` (``(4, 4)``, camera ``i + 1`` to ``i``) at
+    every frame: ``P_0 = I``, ``P_{i+1} = P_i @ motion``."""
+    if num_frames < 1:
+        raise ValueError(f"num_frames must be >= 1, got {num_frames}")
+    poses = np.empty((num_frames, 4, 4))
+    poses[0] = np.eye(4)
+    for i in range(1, num_frames):
+        poses[i] = poses[i - 1] @ motion
+    return poses
+
+
+def constant_velocity_motion(
+    root: str | Path, train_sequences: Sequence[str | int] | None
+) -> tuple[dict[str, Any] | None, str | None]:
+    """The baseline's motion: :func:`mean_motion` of the train sequences' :func:`training_motions`.
+
+    Returns ``(record, None)``, ``record`` holding ``matrix`` (4x4 nested lists), ``translation_m`` (3,),
+    ``speed_m_per_frame``, ``rotation_angle_deg`` (per frame), ``rotation_axis`` (unit (3,) or ``None``),
+    ``rotation_mean``, ``train_sequences`` (read), ``missing_poses``, ``steps``; or ``(None, reason)`` when no
+    train sequence has a poses file with two or more poses.
+    """
+    names = [_sequence_name(s) for s in (train_sequences or [])]
+    if not names:
+        return None, "the data config has no train_sequences"
+    relative, used, missing = training_motions(root, names)
+    if not used:
+        return None, (f"no train sequence has ground-truth poses with two or more frames (train_sequences "
+                      f"{', '.join(names)}; no {Path(root) / 'poses'}/XX.txt for {', '.join(missing) or 'none'})")
+    motion = mean_motion(relative)
+    angle = float(np.arccos(np.clip((np.trace(motion[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+    skew = motion[:3, :3] - motion[:3, :3].T
+    axis = np.array([skew[2, 1], skew[0, 2], skew[1, 0]])
+    record = {
+        "matrix": motion.tolist(),
+        "translation_m": motion[:3, 3].tolist(),
+        "speed_m_per_frame": float(np.linalg.norm(motion[:3, 3])),
+        "rotation_angle_deg": float(np.degrees(angle)),
+        "rotation_axis": (axis / np.linalg.norm(axis)).tolist() if np.linalg.norm(axis) > 1e-12 else None,
+        "rotation_mean": ROTATION_MEAN,
+        "train_sequences": used,
+        "missing_poses": missing,
+        "steps": int(len(relative)),
+    }
+    return record, None
+
+
+def _trajectory_scores(gt: np.ndarray, pred: np.ndarray, lengths: Sequence[float], step: int, align: str,
+                       segments: bool) -> dict[str, Any]:
+    """t_rel / r_rel (``None`` unless ``segments``), segment counts and ATE of one ``(N, 4, 4)`` prediction."""
+    from superdepth.metrics.odometry import absolute_trajectory_error, kitti_odometry_errors
+
+    if segments:
+        errors = kitti_odometry_errors(gt, pred, lengths=lengths, step=step)
+    else:
+        errors = {"t_rel": None, "r_rel": None, "num_segments": 0, "per_length": {}}
+    ate = absolute_trajectory_error(gt, pred, alignment=align)
+    return {
+        "t_rel": errors["t_rel"], "r_rel": errors["r_rel"], "num_segments": errors["num_segments"],
+        "per_length": {str(k): v for k, v in errors["per_length"].items()},
+        "ate": ate["rmse"], "ate_stats": ate,
+    }
+
+
+def constant_velocity_baseline(
+    root: str | Path,
+    train_sequences: Sequence[str | int] | None,
+    ground_truth: Mapping[str, tuple[str, np.ndarray, bool]],
+    lengths: Sequence[float],
+    step: int,
+    align: str,
+) -> tuple[dict[str, Any] | None, str | None, dict[str, np.ndarray]]:
+    """Score the constant-velocity baseline on every evaluated sequence.
+
+    Args:
+        root: the odometry root (``poses/XX.txt`` of the train sequences).
+        train_sequences: the data config's train sequences (the baseline's motion comes from them).
+        ground_truth: sequence name -> ``(role, (N, 4, 4) GT poses relative to the first, scored)``, ``scored``
+            whether the path is longer than the shortest segment (t_rel / r_rel).
+        lengths, step, align: the devkit segments and the ATE alignment, as for the model.
+
+    Returns:
+        ``(block, None, trajectories)`` with ``block = {motion, sequences, averages}`` (per sequence ``role``,
+        ``t_rel``, ``r_rel``, ``num_segments``, ``per_length``, ``ate``, ``ate_stats``) and the ``(N, 4, 4)``
+        trajectories by name; or ``(None, reason, {})`` when no train sequence has poses.
+    """
+    motion, reason = constant_velocity_motion(root, train_sequences)
+    if motion is None:
+        return None, reason, {}
+    matrix = np.asarray(motion["matrix"])
+    trajectories = {name: constant_velocity_trajectory(matrix, len(gt)) for name, (_, gt, _) in ground_truth.items()}
+    sequences = {
+        name: {"role": role, **_trajectory_scores(gt, trajectories[name], lengths, step, align, scored)}
+        for name, (role, gt, scored) in ground_truth.items()
+    }
+    return {"motion": motion, "sequences": sequences, "averages": _averages(sequences)}, None, trajectories
+
+
 def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
     """Score a pose-stage checkpoint (or a folder of KITTI poses files) per sequence; returns the json's content.
 
@@ -283,13 +482,16 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
     ``segment_step``, ``plots``, ``output_dir``, ``name``. Per sequence the dict holds ``role``, ``frames``,
     ``length_m``, ``t_rel`` (%), ``r_rel`` (deg / 100 m), both ``None`` for a path no longer than the shortest
     segment, ``num_segments``, ``per_length``, ``ate`` (RMSE, m) and ``ate_stats``; ``averages`` holds the
-    unweighted ``train`` / ``test`` / ``overall`` means over sequences.
+    unweighted ``train`` / ``test`` / ``overall`` means over sequences. ``baselines.constant_velocity`` holds
+    the constant-velocity baseline scored the same way (:func:`constant_velocity_baseline`: ``motion``,
+    ``sequences``, ``averages``), or ``None`` with the reason in ``baselines_skipped.constant_velocity``;
+    ``data`` the evaluation data's root and train / test sequences.
     """
     import hydra
 
     from superdepth.checkpoint import load_module, resolve_device
     from superdepth.data.kitti.odometry import OdometrySequence, read_poses
-    from superdepth.metrics.odometry import absolute_trajectory_error, kitti_odometry_errors, relative_to_first
+    from superdepth.metrics.odometry import relative_to_first
 
     if (cfg.checkpoint is None) == (cfg.predictions is None):
         raise ValueError("evaluate: give exactly one of checkpoint=PATH and predictions=FOLDER (of XX.txt poses)")
@@ -304,10 +506,15 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
     datamodule = hydra.utils.instantiate(data)
     datamodule.prepare_data()  # renders the synthetic world on first use
     lengths = [float(v) for v in cfg.segment_lengths]
-    roles = sequence_roles(cfg.sequences, data.get("train_sequences"), data.get("test_sequences"))
+    step, align = int(cfg.segment_step), str(cfg.align)
+    train_sequences = list(data.get("train_sequences") or [])
+    test_sequences = list(data.get("test_sequences") or [])
+    roles = sequence_roles(cfg.sequences, train_sequences, test_sequences)
     output_dir = Path(cfg.output_dir)
 
     sequences: dict[str, dict[str, Any]] = {}
+    ground_truth: dict[str, tuple[str, np.ndarray, bool]] = {}
+    predicted: dict[str, np.ndarray] = {}
     for name, role in roles.items():
         sequence = OdometrySequence(datamodule.root, name)
         if not sequence.has_poses:
@@ -323,35 +530,48 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
         else:
             pred = relative_to_first(_read_prediction_file(predictions, name, len(gt)))
         length = float(np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1).sum())
-        if length > min(lengths):
-            errors = kitti_odometry_errors(gt, pred, lengths=lengths, step=int(cfg.segment_step))
-        else:
+        scored = length > min(lengths)
+        if not scored:
             log.warning("sequence %s: %.1f m is not longer than the shortest segment (%g m); no t_rel / r_rel",
                         name, length, min(lengths))
-            errors = {"t_rel": None, "r_rel": None, "num_segments": 0, "per_length": {}}
-        ate = absolute_trajectory_error(gt, pred, alignment=str(cfg.align))
-        sequences[name] = {
-            "role": role, "frames": int(len(gt)), "length_m": length,
-            "t_rel": errors["t_rel"], "r_rel": errors["r_rel"], "num_segments": errors["num_segments"],
-            "per_length": {str(k): v for k, v in errors["per_length"].items()},
-            "ate": ate["rmse"], "ate_stats": ate,
-        }
+        sequences[name] = {"role": role, "frames": int(len(gt)), "length_m": length,
+                           **_trajectory_scores(gt, pred, lengths, step, align, scored)}
+        ground_truth[name], predicted[name] = (role, gt, scored), pred
         write_kitti_poses(output_dir / "trajectories" / f"{name}.txt", pred)
-        if cfg.plots:
-            plot_trajectory(output_dir / "plots" / f"{name}.png", gt, pred, f"sequence {name} ({role})")
+
+    baseline, skipped, baseline_poses = constant_velocity_baseline(
+        datamodule.root, train_sequences, ground_truth, lengths, step, align)
+    if baseline is None:
+        log.warning("constant-velocity baseline skipped: %s", skipped)
+    for name, baseline_trajectory in baseline_poses.items():
+        write_kitti_poses(output_dir / "baselines" / CONSTANT_VELOCITY / f"{name}.txt", baseline_trajectory)
+    if cfg.plots:
+        for name, (role, gt, _) in ground_truth.items():
+            plot_trajectory(output_dir / "plots" / f"{name}.png", gt, predicted[name], f"sequence {name} ({role})",
+                            baseline=baseline_poses.get(name))
 
     result = {
         "task": "odometry",
         "name": cfg.name,
         "source": str(cfg.checkpoint if cfg.checkpoint is not None else predictions),
         "protocol": {
-            "segment_lengths": lengths, "segment_step": int(cfg.segment_step), "align": str(cfg.align),
+            "segment_lengths": lengths, "segment_step": step, "align": align,
             "units": {"t_rel": "%", "r_rel": "deg / 100 m", "ate": "m (RMSE)", "length_m": "m"},
             "frame": "camera 0 (poses/XX.txt), relative to the first frame",
         },
+        "data": {"root": str(datamodule.root), "train_sequences": [_sequence_name(s) for s in train_sequences],
+                 "test_sequences": [_sequence_name(s) for s in test_sequences]},
         "sequences": sequences,
         "averages": _averages(sequences),
+        "baselines": {CONSTANT_VELOCITY: baseline},
+        "baselines_skipped": {CONSTANT_VELOCITY: skipped} if baseline is None else {},
     }
+    if baseline is not None:
+        for key, label in AVERAGE_ROWS:
+            average = baseline["averages"][key]
+            if average["sequences"]:
+                log.info("constant-velocity baseline, %s: t_rel %s r_rel %s ate %s", label,
+                         *(("-" if average[k] is None else f"{average[k]:.4f}") for k in ("t_rel", "r_rel", "ate")))
     output_dir.mkdir(parents=True, exist_ok=True)
     (output_dir / "odometry_metrics.json").write_text(json.dumps(result, indent=2) + "\n")
     (output_dir / "odometry_table.md").write_text(odometry_table_markdown(result, str(cfg.name)))

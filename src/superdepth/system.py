@@ -5,9 +5,12 @@ Stages (``stage``):
 - ``"stereo"``: the depth net alone, trained with ``StereoLoss`` (Eq. 3) on left/right pairs; the left image
   is the target view, the right image the source (DESIGN.md conventions; a flip-with-swap in the data
   pipeline makes the flipped right image the target).
-- ``"pose"``: the stereo loss jointly with ``MultiViewLoss`` (Eq. 8) over temporal context frames. Depth
-  for the view synthesis comes from the predicted disparity through the known focal length and baseline,
-  so the pose network learns metric translations (the paper's point about metrically accurate trajectories).
+- ``"pose"``: the stereo loss jointly with ``MultiViewLoss`` (Eq. 8) over temporal context frames (the paper's
+  joint optimisation, which keeps the depth net from drifting). Depth for the view synthesis comes from the
+  predicted disparity through the known focal length and baseline, so the pose network learns metric
+  translations (the paper's point about metrically accurate trajectories). ``freeze_depth=True`` is a
+  pose-only mode for fast iteration: the depth net runs without gradients (eval mode, its disparity detached),
+  the stereo loss is dropped, and only the pose net is optimised.
 
 Validation and test compute ``DepthMetrics`` (Eigen protocol) against the batch's ground truth, at metric
 scale (stereo-trained: no median scaling unless configured).
@@ -29,6 +32,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from superdepth.geometry.camera import disparity_to_depth
+from superdepth.geometry.warp import autocast_disabled
 from superdepth.metrics.depth import DepthMetrics, disparity_to_depth_at_gt_resolution
 from superdepth.networks.flip import FlipAugmentation
 
@@ -68,6 +72,8 @@ class SuperDepthModule(pl.LightningModule):
         log_images_every_n_steps: image panels to the logger every N global steps (0 = never).
         channels_last: use the channels_last memory format for the networks and their inputs (faster
             convolutions under bf16 on CPU and on tensor-core GPUs).
+        freeze_depth: pose stage only: train the pose net alone on the frozen depth net's disparity (see the
+            module docstring); refused in the stereo stage, where nothing would be trained.
     """
 
     def __init__(
@@ -85,6 +91,7 @@ class SuperDepthModule(pl.LightningModule):
         on_nonfinite: str = "raise",
         log_images_every_n_steps: int = 0,
         channels_last: bool = False,
+        freeze_depth: bool = False,
     ) -> None:
         super().__init__()
         if stage not in STAGES:
@@ -93,6 +100,8 @@ class SuperDepthModule(pl.LightningModule):
             raise ValueError(f"model.on_nonfinite: {on_nonfinite!r} is not one of {NONFINITE_POLICIES}")
         if stage == "pose" and (pose_net is None or multiview_loss is None):
             raise ValueError("model.stage=pose needs model.pose_net and model.multiview_loss to be configured")
+        if freeze_depth and stage != "pose":
+            raise ValueError("model.freeze_depth=true trains the pose net alone: it needs model.stage=pose")
         self.depth_net = FlipAugmentation(depth_net, enabled=flip_augmentation)
         self.pose_net = pose_net
         self.stereo_loss = stereo_loss
@@ -104,6 +113,9 @@ class SuperDepthModule(pl.LightningModule):
         self.on_nonfinite = on_nonfinite
         self.log_images_every_n_steps = int(log_images_every_n_steps)
         self.channels_last = bool(channels_last)
+        self.freeze_depth = bool(freeze_depth)
+        if self.freeze_depth:
+            self.depth_net.requires_grad_(False)
         # The training calibration (focal length / image width, baseline in metres), recorded from the first
         # training batch and saved with the weights, so a checkpoint alone turns disparity into metric depth.
         self.register_buffer("calibration", torch.zeros(2))
@@ -114,6 +126,13 @@ class SuperDepthModule(pl.LightningModule):
             self.depth_net.to(memory_format=torch.channels_last)
             if self.pose_net is not None:
                 self.pose_net.to(memory_format=torch.channels_last)
+
+    def train(self, mode: bool = True) -> "SuperDepthModule":
+        """Lightning switches the whole module to training mode every epoch; a frozen depth net stays in eval."""
+        super().train(mode)
+        if self.freeze_depth:
+            self.depth_net.eval()
+        return self
 
     # ------------------------------------------------------------------ forward
     def _prepare(self, image: torch.Tensor) -> torch.Tensor:
@@ -133,6 +152,11 @@ class SuperDepthModule(pl.LightningModule):
     def objective(self, batch: Mapping[str, Any]) -> tuple[torch.Tensor, dict[str, torch.Tensor], list[torch.Tensor]]:
         """The stage's self-supervised loss of a batch: (loss, named terms, disparity pyramid)."""
         image, source = batch["image"], batch["stereo"]
+        if self.freeze_depth:
+            with torch.no_grad():
+                disparities = [d.detach() for d in self(image)]
+            pose_loss, pose_terms = self._pose_loss(batch, disparities[0])
+            return pose_loss, {f"pose/{k}": v for k, v in pose_terms.items()}, disparities
         disparities = self(image)
         loss, terms = self.stereo_loss(disparities, image, source)
         terms = {f"stereo/{k}": v for k, v in terms.items()}
@@ -164,9 +188,13 @@ class SuperDepthModule(pl.LightningModule):
     def _pose_loss(self, batch: Mapping[str, Any], disparity: torch.Tensor) -> tuple[torch.Tensor, dict]:
         image, context, K = batch["image"], batch["context"], batch["K"]
         height, width = image.shape[-2:]
-        if disparity.shape[-2:] != (height, width):
-            disparity = F.interpolate(disparity, size=(height, width), mode="bilinear", align_corners=False)
-        depth = disparity_to_depth(disparity, K[:, 0, 0], batch["baseline"], width)
+        # Depth for the float32 warp is made in float32: under bfloat16 autocast the division would round
+        # the depth to 8 significant bits (steps of 0.4-0.8 %) before the warp ever sees it.
+        with autocast_disabled(image.device):
+            disparity = disparity.float()
+            if disparity.shape[-2:] != (height, width):
+                disparity = F.interpolate(disparity, size=(height, width), mode="bilinear", align_corners=False)
+            depth = disparity_to_depth(disparity, K[:, 0, 0].float(), batch["baseline"].float(), width)
         # PoseNet stacks the frames along channels itself, so the memory format of its inputs does not matter.
         poses = self.pose_net(image, context)
         return self.multiview_loss(image, context, depth, poses.transforms, K)
@@ -212,9 +240,11 @@ class SuperDepthModule(pl.LightningModule):
     def validation_step(self, batch: Mapping[str, Any], batch_idx: int) -> None:
         if "gt_depth" in batch:
             self.update_depth_metrics(self.val_metrics, batch)
+        if "gt_depth" in batch and self.stage != "pose":
             return
-        # Without depth ground truth (KITTI odometry, the synthetic odometry sequences) the validation
-        # score is the stage's own self-supervised loss on the held-out frames: `val/loss`, lower is better.
+        # The pose stage, and any data without depth ground truth (KITTI odometry, the synthetic odometry
+        # sequences), is scored by the stage's own self-supervised loss on the held-out frames: `val/loss`,
+        # lower is better (the pose stage's model selection: depth metrics say nothing about the pose net).
         loss, _, _ = self.objective(batch)
         self.log("val/loss", loss.detach().float(), batch_size=batch["image"].shape[0], sync_dist=True)
 

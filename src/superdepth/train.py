@@ -4,7 +4,7 @@ Seeds, instantiates the DataModule and the SuperDepthModule from ``conf/train.ya
 checkpoint, and writes into the Hydra run dir:
 
 - ``checkpoints/last.ckpt`` and ``checkpoints/best-*.ckpt`` (best by ``val/abs_rel``; by the self-supervised
-  ``val/loss`` where validation has no depth ground truth, e.g. the pose stage on KITTI odometry),
+  ``val/loss`` in the pose stage and where validation has no depth ground truth, e.g. KITTI odometry),
 - ``metrics.json``: final test metrics, a constant-depth baseline on the same split, and a config summary,
 - ``tensorboard/``: scalars and image panels,
 - ``.hydra/``: the composed config, so the run can be reproduced.
@@ -68,13 +68,14 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
         loaded = initialise_from_checkpoint(module, cfg.init_from)
         log.info("init_from=%s: loaded %d weight tensors", cfg.init_from, len(loaded))
 
-    # Model selection by the depth error where validation has depth ground truth, else by the
-    # self-supervised loss on the validation frames (odometry layout: the pose stage on KITTI odometry).
+    # Model selection: the stereo stage by the depth error where validation has depth ground truth; the pose
+    # stage, and data without depth ground truth, by the self-supervised loss on the validation frames.
     has_depth_gt = bool(getattr(datamodule, "has_depth_gt", True))
+    select_by_loss = not has_depth_gt or cfg.model.get("stage") == "pose"
     checkpoint = ModelCheckpoint(
         dirpath=ckpt_dir,
         filename="best-{epoch:03d}-{step:06d}",
-        monitor="val/abs_rel" if has_depth_gt else "val/loss",
+        monitor="val/loss" if select_by_loss else "val/abs_rel",
         mode="min",
         save_top_k=1,
         auto_insert_metric_name=False,

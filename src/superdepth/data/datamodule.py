@@ -29,7 +29,8 @@ Keys that a dataset does not provide are absent (never ``None``). Poses come fro
 sequences 00-10) or OXTS packets (raw, when present). Raw sizes vary (375x1242, 370x1224, 374x1238,
 376x1241), hence the padding of ``gt_depth``: crop each to ``gt_size`` before resizing a prediction to it.
 
-Augmentation: the flip-with-swap is drawn per sample in the loader workers (``augment.flip_probability``);
+Augmentation: the flip-with-swap is drawn per sample in the loader workers (``augment.flip_probability``;
+``augment.flip_mode=mirror`` mirrors without the swap, for the temporal loss alone);
 Godard's colour augmentation runs on the device batch in :meth:`KittiDataModule.on_after_batch_transfer`,
 during training only, with one draw per sample shared by all its views. Both images that the photometric
 loss compares are augmented alike (as in Godard et al. 2017).
@@ -49,7 +50,7 @@ from lightning.pytorch import LightningDataModule
 from torch.utils.data import DataLoader, Dataset
 from torch.utils.data._utils.collate import default_collate
 
-from superdepth.data.kitti.frames import README_HINT, StereoFrameDataset
+from superdepth.data.kitti.frames import FLIP_MODES, README_HINT, StereoFrameDataset
 from superdepth.data.kitti.odometry import KittiOdometryDataset
 from superdepth.data.kitti.raw import KittiRawDataset, require_root
 from superdepth.data.sampling import EpochSampler
@@ -113,7 +114,8 @@ class KittiDataModule(LightningDataModule):
             (from ``superdepth-export-gt``; used for the test split) or ``None``.
         vel_depth: velodyne GT as velodyne x (standard) or camera z.
         dense_gt_root: KITTI depth-benchmark root for ``gt="dense_png"``.
-        augment: ``{"flip_probability": p, "colour": {"probability", "gamma", "brightness", "colour"} | None}``.
+        augment: ``{"flip_probability": p, "flip_mode": "swap" | "mirror", "colour": {"probability", "gamma",
+            "brightness", "colour"} | None}`` (``flip_mode``: see ``StereoFrameDataset``).
         world: synthetic world settings (keyword arguments of ``ensure_world``); when given, ``prepare_data``
             renders the world into ``world_root`` on first use and reuses it after.
         world_root: where the synthetic world lives.
@@ -184,6 +186,9 @@ class KittiDataModule(LightningDataModule):
         self.dense_gt_root = dense_gt_root
         augment = dict(augment or {})
         self.flip_probability = float(augment.get("flip_probability", 0.5))
+        self.flip_mode = str(augment.get("flip_mode", "swap"))
+        if self.flip_mode not in FLIP_MODES:
+            raise ValueError(f"data.augment.flip_mode must be one of {FLIP_MODES}, got {self.flip_mode!r}")
         colour = augment.get("colour", {})
         self.colour_augmentation = (
             None
@@ -249,6 +254,7 @@ class KittiDataModule(LightningDataModule):
             gt=eval_gt,
             vel_depth=self.vel_depth,
             flip_probability=self.flip_probability if training else 0.0,
+            flip_mode=self.flip_mode,
             validate=self.validate,
         )
         if self.layout == "odometry":

@@ -27,6 +27,8 @@ __all__ = [
     "RUN_SPEC_FILE",
     "RunFailedError",
     "evaluate_run",
+    "evaluation_dir",
+    "evaluation_overrides",
     "portable_path",
     "run_record",
     "run_dir_for",
@@ -137,35 +139,60 @@ _EVALUATIONS = {
 }
 
 
+def evaluation_dir(run_dir: str | Path, task: str = "depth") -> Path:
+    """Where :func:`evaluate_run` writes the evaluation of ``task`` of a run: ``<run_dir>/eval`` or ``eval_odometry``."""
+    if task not in _EVALUATIONS:
+        raise ValueError(f"evaluate_run: task must be one of {sorted(_EVALUATIONS)}, got {task!r}")
+    return Path(run_dir) / _EVALUATIONS[task][0]
+
+
+def evaluation_overrides(
+    run_dir: str | Path, checkpoint: str | Path, protocol: Mapping[str, Any], progress: bool = True,
+    task: str = "depth", overrides: Sequence[str] = (),
+) -> list[str]:
+    """The ``superdepth-eval`` (``conf/eval.yaml``) overrides of :func:`evaluate_run`, e.g. for a dry run's
+    ``python -m superdepth.evaluate ...`` line."""
+    output_dir = evaluation_dir(run_dir, task)
+    return [f"task={task}", f"checkpoint={checkpoint}", f"output_dir={output_dir}",
+            f"progress_bar={str(progress).lower()}", *(f"{k}={_override_value(v)}" for k, v in protocol.items()),
+            *(str(o) for o in overrides)]
+
+
 def evaluate_run(
-    run_dir: str | Path, checkpoint: str | Path, protocol: Mapping[str, Any], progress: bool = True, task: str = "depth"
+    run_dir: str | Path, checkpoint: str | Path, protocol: Mapping[str, Any], progress: bool = True, task: str = "depth",
+    overrides: Sequence[str] = (),
 ) -> dict[str, Any]:
     """``superdepth-eval task=<task>`` of ``checkpoint`` under ``protocol`` (keys of ``conf/eval.yaml``: crop,
     max_depth, align, ...), written to ``<run_dir>/eval`` (depth) or ``<run_dir>/eval_odometry``; reused when its
-    result file scored the same checkpoint under the same protocol."""
+    result file scored the same checkpoint under the same protocol with the same ``overrides``.
+
+    ``overrides``: further ``conf/eval.yaml`` overrides that are not part of the protocol record, e.g. the
+    evaluation data of the odometry table (``data=synthetic_odometry``, ``data.world.odometry_frames=300``);
+    recorded in the result file as ``overrides`` when there are any.
+    """
     import importlib
 
     from hydra import compose, initialize_config_dir
 
     from superdepth.config import CONF_DIR
 
-    if task not in _EVALUATIONS:
-        raise ValueError(f"evaluate_run: task must be one of {sorted(_EVALUATIONS)}, got {task!r}")
-    folder, result_name, function = _EVALUATIONS[task]
-    output_dir = Path(run_dir) / folder
+    output_dir = evaluation_dir(run_dir, task)
+    _, result_name, function = _EVALUATIONS[task]
     result_path = output_dir / result_name
+    overrides = [str(o) for o in overrides]
     if result_path.is_file():
         previous = _read_json(result_path)
         same_protocol = all(previous.get("protocol", {}).get(k) == v for k, v in protocol.items())
-        if previous.get("source") == str(checkpoint) and same_protocol:
+        if previous.get("source") == str(checkpoint) and same_protocol and previous.get("overrides", []) == overrides:
             return previous
-    overrides = [f"task={task}", f"checkpoint={checkpoint}", f"output_dir={output_dir}",
-                 f"progress_bar={str(progress).lower()}"]
-    overrides += [f"{k}={_override_value(v)}" for k, v in protocol.items()]
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("eval", overrides=overrides)
+        cfg = compose("eval", overrides=evaluation_overrides(run_dir, checkpoint, protocol, progress, task, overrides))
     module_name, name = function.split(":")
-    return getattr(importlib.import_module(module_name), name)(cfg)
+    result = getattr(importlib.import_module(module_name), name)(cfg)
+    if overrides:
+        result = {**result, "overrides": overrides}
+        result_path.write_text(json.dumps(result, indent=2) + "\n")
+    return result
 
 
 def run_record(metrics: Mapping[str, Any]) -> dict[str, Any]:

@@ -18,13 +18,15 @@ import torch.nn.functional as F
 
 from superdepth.geometry.camera import backproject, project
 
-__all__ = ["stereo_warp", "view_warp", "STEREO_DIRECTIONS", "PADDING_MODES"]
+__all__ = ["stereo_warp", "view_warp", "autocast_disabled", "STEREO_DIRECTIONS", "PADDING_MODES"]
 
 STEREO_DIRECTIONS = ("right_to_left", "left_to_right")
 PADDING_MODES = ("zeros", "border", "reflection")
+# How far (pixels) outside the outermost pixel centres a view_warp sample may land and still count as valid.
+FOOTPRINT_SLACK_PX = 1e-3
 
 
-def _full_precision_context(device: torch.device) -> contextlib.AbstractContextManager:
+def autocast_disabled(device: torch.device) -> contextlib.AbstractContextManager:
     """Autocast disabled on ``device`` (a no-op where the device type has no autocast)."""
     if torch.amp.is_autocast_available(device.type):
         return torch.autocast(device_type=device.type, enabled=False)
@@ -90,7 +92,7 @@ def stereo_warp(
     _check_padding_mode(padding_mode)
 
     dtype = _compute_dtype(source, disparity)
-    with _full_precision_context(source.device):
+    with autocast_disabled(source.device):
         source = source.to(dtype)
         disparity = disparity.to(dtype)
         # A shift of d * W pixels is a shift of 2 * d in the [-1, 1] frame, whatever the resolution.
@@ -118,7 +120,7 @@ def view_warp(
     depth: torch.Tensor,
     T_target_to_source: torch.Tensor,
     K: torch.Tensor,
-    padding_mode: str = "zeros",
+    padding_mode: str = "border",
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Synthesise the target view by sampling ``source`` where each target pixel lands in the source camera.
 
@@ -135,9 +137,18 @@ def view_warp(
 
     Returns:
         ``warped`` ``(B, C, H, W)`` and ``valid`` ``(B, 1, H, W)`` (0.0 / 1.0): 1 where the point is in front of
-        the source camera (z > 1e-6 m) and projects inside the source image span ``[-0.5, W - 0.5] x
-        [-0.5, H - 0.5]``. Both float32 (float64 if an input is float64); ``warped`` is differentiable in
-        ``source``, ``depth``, ``T_target_to_source`` and ``K``, ``valid`` carries no gradient.
+        the source camera (z > 1e-6 m) and the whole bilinear footprint of its sample lies inside the source
+        image, i.e. it projects into ``[0, W - 1] x [0, H - 1]`` (pixel centres). Both float32 (float64 if an
+        input is float64); ``warped`` is differentiable in ``source``, ``depth``, ``T_target_to_source`` and
+        ``K``, ``valid`` carries no gradient.
+
+    Why the footprint, not the image span ``[-0.5, W - 0.5]``: a sample in the half-pixel band at the border
+    interpolates between the edge pixel and the padding. With zero padding the photometric error of such a
+    sample falls as it moves inwards, so its gradient pulls every border sample inwards, towards less
+    motion: for a camera driving forward into the next frame (target pixels flow outwards) this made zero
+    motion an attractor of Eq. 8 although the loss itself is lowest at the true motion. Counting only samples
+    that read real pixels removes the bias; ``padding_mode="border"`` (the default) also keeps the padding
+    out of the 3x3 SSIM windows next to the masked pixels.
     """
     source = _check_image(source, "source")
     depth = _check_image(depth, "depth", channels=1)
@@ -155,13 +166,15 @@ def view_warp(
 
     min_depth = 1e-6
     dtype = _compute_dtype(source, depth, pose, K)
-    with _full_precision_context(source.device):
+    with autocast_disabled(source.device):
         source, depth, pose, K = (t.to(dtype) for t in (source, depth, pose, K))
         points = backproject(depth, torch.linalg.inv(K)).reshape(batch, 3, -1)
         moved = pose[:, :3, :3] @ points + pose[:, :3, 3:]
         pixels, z = project(moved.reshape(batch, 3, height, width), K, eps=min_depth)
         u, v = pixels[:, 0], pixels[:, 1]
-        inside = (u >= -0.5) & (u <= width - 0.5) & (v >= -0.5) & (v <= height - 0.5) & (z[:, 0] > min_depth)
+        # 1e-3 px of slack: an identity warp must keep the edge pixels that K^-1 then K puts at -1e-15.
+        lo, hi_u, hi_v = -FOOTPRINT_SLACK_PX, width - 1.0 + FOOTPRINT_SLACK_PX, height - 1.0 + FOOTPRINT_SLACK_PX
+        inside = (u >= lo) & (u <= hi_u) & (v >= lo) & (v <= hi_v) & (z[:, 0] > min_depth)
         # Points behind the camera were divided by min_depth and may sit far outside; clamping keeps the
         # sampler's index arithmetic in range and only touches pixels already marked invalid.
         grid = torch.stack([(2.0 * u + 1.0) / width - 1.0, (2.0 * v + 1.0) / height - 1.0], dim=-1).clamp(-2.0, 2.0)

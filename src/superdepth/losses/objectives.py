@@ -243,7 +243,8 @@ class MultiViewLoss(nn.Module):
 
     Every context frame is warped into the target view with the target's depth and the predicted pose
     (:func:`superdepth.geometry.warp.view_warp`); the error ``alpha_2 * (1 - SSIM) / 2 + (1 - alpha_2) * L1``
-    counts only where the warp sampled inside the context image.
+    counts only where the warp's whole bilinear footprint lies inside the context image (samples that would
+    mix in padding bias the gradient towards zero motion; see ``view_warp``), with border padding.
 
     Args:
         alpha: SSIM weight alpha_2 of Eq. 8 (0.05 in the paper: mostly L1, because consecutive frames are
@@ -273,7 +274,7 @@ class MultiViewLoss(nn.Module):
 
         Returns:
             ``(warped, valid)``: (B, N, C, H, W) reconstructions of the target and (B, N, 1, H, W) float masks,
-            1 where the warp sampled inside the context image.
+            1 where the whole bilinear footprint of the sample lies inside the context image.
         """
         _check_tensor(contexts, "contexts", "(B, N, C, H, W)", 5)
         batch, num_contexts, channels, height, width = contexts.shape
@@ -284,7 +285,7 @@ class MultiViewLoss(nn.Module):
             depth.repeat_interleave(num_contexts, dim=0),
             T_target_to_context.flatten(0, 1),
             K.repeat_interleave(num_contexts, dim=0),
-            padding_mode="zeros",
+            padding_mode="border",
         )
         return (
             warped.reshape(batch, num_contexts, channels, height, width),

@@ -24,8 +24,16 @@ def _check_image_pair(x: Tensor, y: Tensor, names: tuple[str, str]) -> None:
 
 
 def _local_mean(image: Tensor) -> Tensor:
-    """3x3 box mean with reflection padding (the border pixel is not repeated); keeps (H, W)."""
-    return F.avg_pool2d(F.pad(image, (1, 1, 1, 1), mode="reflect"), kernel_size=3, stride=1)
+    """3x3 box mean with reflection padding (the border pixel is not repeated); keeps (H, W).
+
+    Written as sums of shifted slices (rows, then columns) rather than ``F.avg_pool2d(kernel_size=3,
+    stride=1)``: the same sums up to float rounding (~1e-7), but on the CPU about 4x faster forward and 2x
+    forward + backward (measured at 16 x 3 x 64 x 192, one thread), and SSIM was the largest cost of a
+    pose-stage training step.
+    """
+    padded = F.pad(image, (1, 1, 1, 1), mode="reflect")
+    rows = padded[..., :-2, :] + padded[..., 1:-1, :] + padded[..., 2:, :]
+    return (rows[..., :-2] + rows[..., 1:-1] + rows[..., 2:]) / 9.0
 
 
 def ssim(x: Tensor, y: Tensor) -> Tensor:

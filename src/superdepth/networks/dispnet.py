@@ -125,7 +125,14 @@ class DisparityBranch(nn.Module):
             self.logit_offset = math.log(fraction / (1.0 - fraction))
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
-        return self.max_disparity * torch.sigmoid(self.upsampler(features) + self.logit_offset)
+        """Always float32 (float64 for float64 features), also under autocast: a bfloat16 sigmoid output keeps
+        8 significant bits, i.e. disparity steps of 0.5-2 px at 1024 px width for d >= 0.1, which the losses'
+        float32 warps would then take for real structure. The logits themselves may come from bfloat16
+        convolutions (relative disparity steps under 0.5 %)."""
+        logits = self.upsampler(features)
+        if logits.dtype not in (torch.float32, torch.float64):
+            logits = logits.float()
+        return self.max_disparity * torch.sigmoid(logits + self.logit_offset)
 
     def extra_repr(self) -> str:
         return f"max_disparity={self.max_disparity}, logit_offset={self.logit_offset:.4g}"
@@ -262,7 +269,8 @@ class DispNet(nn.Module):
             if 2 * stride in self.disp_strides:
                 # The previous scale's disparity has output stride 2 * stride / its up-sampling factor.
                 previous_stride = 2 * stride // self.disp_scale_factors[self.disp_strides.index(2 * stride)]
-                parts.append(_resize_disparity(disparities[-1], previous_stride, stride))
+                # In the features' dtype: a float32 disparity would promote the whole concatenation.
+                parts.append(_resize_disparity(disparities[-1], previous_stride, stride).to(x.dtype))
             x = self.decoder_convs[j](torch.cat(parts, dim=1))
             if stride in self.disp_strides:
                 disparities.append(next(branches)(x))

@@ -29,6 +29,7 @@ log = logging.getLogger(__name__)
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg")
 EDGE_POLICIES = ("drop", "clamp")
+FLIP_MODES = ("swap", "mirror")
 README_HINT = "See the README section 'Using KITTI' for the expected layout."
 
 
@@ -126,14 +127,18 @@ class StereoFrameDataset(Dataset):
         height, width: training resolution, pixels; images are resized and intrinsics rescaled to it.
         context_offsets: frame offsets of the temporal context, e.g. ``(-1, 1)``; ``()`` for none.
         context_stereo: also load the stereo partner of every context frame (forced on when flipping with
-            context, since the flip swaps the two cameras).
+            context in ``"swap"`` mode, since that flip swaps the two cameras).
         edge_policy: context frames beyond a drive's first / last frame: ``"drop"`` the sample (the count is
             logged) or ``"clamp"`` to the nearest existing frame (a zero-motion context).
         gt: ground-truth depth: ``None``, ``"velodyne"``, ``"dense_png"`` or a path to an exported ``.npz``.
         vel_depth: for ``gt="velodyne"``: velodyne x as depth (the standard export) or camera z (``False``).
         poses: ground-truth poses ``pose`` / ``context_pose``: ``"auto"`` (if every folder has them), ``True``
             (required) or ``False``.
-        flip_probability: probability of a flip-with-swap per sample (training augmentation).
+        flip_probability: probability of a flip per sample (training augmentation).
+        flip_mode: ``"swap"``: mirror every view and swap target and partner (the stereo loss's flip, the
+            sample stays canonical); ``"mirror"``: mirror every view without the swap, so the partner ends up on
+            the target's left. ``"mirror"`` is for the temporal loss alone (the pose stage with a frozen depth
+            net): it needs no partner images of the context frames, two images fewer per triplet to decode.
         validate: check every referenced file up front (one error listing all missing ones).
     """
 
@@ -151,6 +156,7 @@ class StereoFrameDataset(Dataset):
         vel_depth: bool = True,
         poses: bool | str = "auto",
         flip_probability: float = 0.0,
+        flip_mode: str = "swap",
         validate: bool = True,
     ):
         if edge_policy not in EDGE_POLICIES:
@@ -161,6 +167,8 @@ class StereoFrameDataset(Dataset):
             raise ValueError(f"flip_probability must be in [0, 1], got {flip_probability}")
         if flip_probability > 0 and gt is not None:
             raise ValueError("flip_probability > 0 with gt: the flip swaps cameras, and ground truth is per camera")
+        if flip_mode not in FLIP_MODES:
+            raise ValueError(f"flip_mode must be one of {FLIP_MODES}, got {flip_mode!r}")
         if poses not in (True, False, "auto"):
             raise ValueError(f"poses must be True, False or 'auto', got {poses!r}")
         offsets = tuple(int(o) for o in context_offsets)
@@ -169,9 +177,10 @@ class StereoFrameDataset(Dataset):
         self.layout = layout
         self.height, self.width = height, width
         self.context_offsets = offsets
-        self.context_stereo = bool(context_stereo or (flip_probability > 0 and offsets))
+        self.context_stereo = bool(context_stereo or (flip_probability > 0 and offsets and flip_mode == "swap"))
         self.edge_policy = edge_policy
         self.flip_probability = flip_probability
+        self.flip_mode = flip_mode
         self.gt_source, self.gt_npz = self._parse_gt(gt)
         self.vel_depth = bool(vel_depth)
         self._cache = DirectoryCache()
@@ -326,5 +335,5 @@ class StereoFrameDataset(Dataset):
             # A right-camera target has its partner on the left; mirroring makes the sample canonical.
             out = mirror_sample(out)
         if self.flip_probability > 0 and torch.rand(()) < self.flip_probability:
-            out = flip_with_swap(out)
+            out = flip_with_swap(out) if self.flip_mode == "swap" else mirror_sample(out)
         return out

@@ -10,9 +10,9 @@ from .world import (
     DEFAULT_DRIVES,
     DEFAULT_FRAMES,
     DEFAULT_HEIGHT,
+    DEFAULT_ODOMETRY_DRIVES,
     DEFAULT_ODOMETRY_FRAMES,
     DEFAULT_WIDTH,
-    ODOMETRY_DRIVES,
     WorldError,
     ensure_world,
 )
@@ -47,9 +47,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--height", type=_positive(16), default=DEFAULT_HEIGHT, help="image height in pixels")
     parser.add_argument("--seed", type=_positive(0), default=0, help="world seed")
     parser.add_argument("--odometry", action="store_true",
-                        help=f"also render {ODOMETRY_DRIVES} long drives for the odometry metric")
+                        help="also render long drives (--odometry-drives) for the odometry metric, after the depth "
+                        "drives: every one but the last also joins the train split, the last is held out")
+    parser.add_argument("--odometry-drives", type=_positive(2), default=DEFAULT_ODOMETRY_DRIVES,
+                        help="number of long odometry drives with --odometry (>= 2: at least one in the train split "
+                        f"and the last held out as the odometry test sequence; default {DEFAULT_ODOMETRY_DRIVES})")
     parser.add_argument("--odometry-frames", type=_positive(2), default=DEFAULT_ODOMETRY_FRAMES,
-                        help="frames per long odometry drive")
+                        help="frames per long odometry drive (10 Hz, 0-1.5 m apart, with turns and stops; "
+                        f"the default {DEFAULT_ODOMETRY_FRAMES} gives > 1 km for seed 0)")
     parser.add_argument("--no-sensor-noise", action="store_true",
                         help="noise-free images, equal exposure in both cameras")
     parser.add_argument("--workers", type=_positive(1), default=1,
@@ -65,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
         root = ensure_world(
             args.out, drives=args.drives, frames=args.frames, width=args.width, height=args.height, seed=args.seed,
             progress=not args.no_progress, odometry=args.odometry, odometry_frames=args.odometry_frames,
+            odometry_drives=args.odometry_drives,
             sensor_noise=not args.no_sensor_noise, workers=args.workers,
         )
     except (WorldError, ValueError, TypeError) as error:

@@ -12,6 +12,7 @@ import numpy as np
 
 from . import scene
 from .noise import fractal_noise, hash_to_unit
+from .scene import put_rows, take_rows
 
 AMBIENT = 0.42
 SUN = 0.78
@@ -47,11 +48,18 @@ def asphalt(points: np.ndarray, footprint: np.ndarray, salt: int) -> np.ndarray:
         near_junction = (np.abs(along) > half + 0.6) & (np.abs(along) < half + 3.6)
         zebra = near_junction & ((across % 1.0) < 0.5) & (np.abs(across) < half - 0.4)
         paint |= on_road & (lane | parking | zebra)
-    wear = 0.78 + 0.12 * fractal_noise(x, y, salt + 2, scale=1.5, octaves=3, footprint=footprint)
     # Paint lines fade into the asphalt once narrower than a pixel across (footprint * 0.25 undoes the
     # grazing-angle stretch of the footprint) instead of aliasing into speckle near the horizon.
     visible_paint = np.clip(2.0 * 0.15 / (0.25 * footprint + 1e-9) - 1.0, 0.0, 1.0)
-    albedo = grey + paint * visible_paint * (wear - grey)
+    # grey + paint * visible_paint * (wear - grey), with the paint wear evaluated only where it shows:
+    # elsewhere the term is +-0.0 and grey (> 0) is unchanged.
+    albedo = grey.copy()
+    shown = np.flatnonzero(paint & (visible_paint != 0))
+    if shown.size:
+        wear = 0.78 + 0.12 * fractal_noise(
+            x[shown], y[shown], salt + 2, scale=1.5, octaves=3, footprint=footprint[shown]
+        )
+        albedo[shown] = grey[shown] + paint[shown] * visible_paint[shown] * (wear - grey[shown])
     return np.repeat(albedo[:, None], 3, axis=1) * np.array([1.0, 1.0, 1.04])
 
 
@@ -60,31 +68,60 @@ def _sidewalk(points, normals, params, footprint):
     x0, x1, y0, y1 = params[:, 4], params[:, 5], params[:, 6], params[:, 7]
     edge = np.minimum(np.minimum(x - x0, x1 - x), np.minimum(y - y0, y1 - y))
     salt = 101
-    concrete = 0.5 + 0.06 * fractal_noise(x + y, z * 3, salt, scale=0.8, octaves=3, footprint=footprint)
-    tile = 0.4
-    tx, ty = np.floor(x / tile), np.floor(y / tile)
-    jitter = hash_to_unit(tx, ty, salt + 1) - 0.5
-    fx, fy = x / tile - tx, y / tile - ty
-    grout = (np.minimum(np.minimum(fx, 1 - fx), np.minimum(fy, 1 - fy)) < 0.04) * _lod(0.03, footprint)
-    paving = (0.42 + 0.08 * jitter) * (1 - 0.35 * grout)
-    paving = paving + 0.04 * fractal_noise(x, y, salt + 2, scale=0.5, octaves=3, footprint=footprint)
-    grass_n = fractal_noise(x, y, salt + 3, scale=3.0, octaves=5, footprint=footprint)
-    grass = np.array([0.10, 0.22, 0.06]) * (1.0 + 0.9 * grass_n)[:, None]
     top = normals[:, 2] > 0.5
+    lawn = top & (edge > scene.SIDEWALK_WIDTH)
     kerb = edge < 0.25
-    grey = np.where(kerb, concrete + 0.08, paving)
-    albedo = np.repeat(grey[:, None], 3, axis=1)
-    albedo = np.where((top & (edge > scene.SIDEWALK_WIDTH))[:, None], grass, albedo)
-    albedo = np.where((~top)[:, None], np.repeat(concrete[:, None], 3, axis=1) + 0.05, albedo)
+    # Four regions, each pattern evaluated only where it is used: concrete on the slab's sides and
+    # kerb stones, paving on the rest of the strip, grass on the lawn.
+    side = ~top
+    kerb_top = top & ~lawn & kerb
+    paved = top & ~lawn & ~kerb
+    albedo = np.empty((len(points), 3))
+    concrete_at = np.flatnonzero(side | kerb_top)
+    if concrete_at.size:
+        cx, cy, cz = x[concrete_at], y[concrete_at], z[concrete_at]
+        concrete = 0.5 + 0.06 * fractal_noise(
+            cx + cy, cz * 3, salt, scale=0.8, octaves=3, footprint=footprint[concrete_at]
+        )
+        put_rows(albedo, concrete_at, (concrete + np.where(side[concrete_at], 0.05, 0.08))[:, None])
+    paved_at = np.flatnonzero(paved)
+    if paved_at.size:
+        px, py, pf = x[paved_at], y[paved_at], footprint[paved_at]
+        tile = 0.4
+        tx, ty = np.floor(px / tile), np.floor(py / tile)
+        jitter = hash_to_unit(tx, ty, salt + 1) - 0.5
+        fx, fy = px / tile - tx, py / tile - ty
+        grout = (np.minimum(np.minimum(fx, 1 - fx), np.minimum(fy, 1 - fy)) < 0.04) * _lod(0.03, pf)
+        paving = (0.42 + 0.08 * jitter) * (1 - 0.35 * grout)
+        paving = paving + 0.04 * fractal_noise(px, py, salt + 2, scale=0.5, octaves=3, footprint=pf)
+        put_rows(albedo, paved_at, paving[:, None])
+    lawn_at = np.flatnonzero(lawn)
+    if lawn_at.size:
+        grass_n = fractal_noise(x[lawn_at], y[lawn_at], salt + 3, scale=3.0, octaves=5, footprint=footprint[lawn_at])
+        put_rows(albedo, lawn_at, np.array([0.10, 0.22, 0.06]) * (1.0 + 0.9 * grass_n)[:, None])
     return albedo
 
 
 def _facade(points, normals, params, footprint):
-    colour = params[:, :3]
-    style, window_pitch, floor_height, door_every, salt = (params[:, k] for k in range(3, 8))
-    along, up = _face_coordinates(points, normals)
-    height = up - scene.KERB_HEIGHT
-    # Brick courses: 24 x 7.5 cm with mortar, each brick its own shade.
+    # Walls and roofs are shaded separately (every step is per point, so this changes no value).
+    wall = np.abs(normals[:, 2]) < 0.5
+    if wall.all():
+        return _facade_wall(points, normals, params, footprint)
+    out = np.empty((len(points), 3))
+    walls, roofs = np.flatnonzero(wall), np.flatnonzero(~wall)
+    if walls.size:
+        put_rows(out, walls, _facade_wall(
+            take_rows(points, walls), take_rows(normals, walls), take_rows(params, walls), footprint[walls]
+        ))
+    roof = 0.3 + 0.06 * fractal_noise(
+        points[roofs, 0], points[roofs, 1], 55, scale=1.0, octaves=4, footprint=footprint[roofs]
+    )
+    put_rows(out, roofs, roof[:, None])
+    return out
+
+
+def _brick(along, height, salt, footprint):
+    """Brick courses: 24 x 7.5 cm with mortar, each brick its own shade."""
     row = np.floor(height / 0.075)
     shifted = along / 0.24 + 0.5 * (row % 2)
     col = np.floor(shifted)
@@ -92,12 +129,15 @@ def _facade(points, normals, params, footprint):
     mortar = ((shifted - col < 0.05) | (height / 0.075 - row < 0.14)) * _lod(0.02, footprint)
     brick_detail = _lod(0.075, footprint)
     brick = (1 - brick_detail) * 1.0 + brick_detail * brick_shade
-    brick = brick * (1 - mortar) + 1.25 * mortar
-    plaster = 1.0 + 0.18 * fractal_noise(along, height, salt, scale=3.0, octaves=5, footprint=footprint)
-    streaks = fractal_noise(along * 3, height * 0.4, salt + 9, scale=2.0, octaves=2, footprint=footprint)
-    grime = 1.0 - 0.12 * np.clip(streaks, 0, 1)
-    shade = np.where(style == 0, brick, plaster) * grime
-    albedo = colour * shade[:, None]
+    return brick * (1 - mortar) + 1.25 * mortar
+
+
+def _facade_wall(points, normals, params, footprint):
+    """Facade albedo at points on walls (|normal z| < 0.5)."""
+    colour = params[:, :3]
+    style, window_pitch, floor_height, door_every, salt = (params[:, k] for k in range(3, 8))
+    along, up = _face_coordinates(points, normals)
+    height = up - scene.KERB_HEIGHT
     # Windows on every floor, doors on the ground floor.
     floor = np.floor(height / floor_height)
     in_floor = height - floor * floor_height
@@ -109,16 +149,35 @@ def _facade(points, normals, params, footprint):
     top = np.where(is_door, 2.3, 2.3)
     inside = (np.abs(across) < w_half) & (in_floor > bottom) & (in_floor < top)
     frame = inside & ((w_half - np.abs(across) < 0.07) | (in_floor - bottom < 0.07) | (top - in_floor < 0.07))
-    lit = hash_to_unit(bay, floor, salt.astype(np.int64) + 3)
-    glass = np.stack([0.10 + 0.05 * lit, 0.13 + 0.05 * lit, 0.17 + 0.06 * lit], axis=1)
-    glass = glass * (1 + 0.3 * (in_floor - bottom)[:, None] / 1.4)
-    door = np.array([0.25, 0.15, 0.08]) * (0.8 + 0.4 * lit[:, None])
-    wall = np.abs(normals[:, 2]) < 0.5
-    albedo = np.where((wall & inside & ~frame & ~is_door)[:, None], glass, albedo)
-    albedo = np.where((wall & inside & ~frame & is_door)[:, None], door, albedo)
-    albedo = np.where((wall & frame)[:, None], 0.75, albedo)
-    roof = 0.3 + 0.06 * fractal_noise(points[:, 0], points[:, 1], 55, scale=1.0, octaves=4, footprint=footprint)
-    return np.where(wall[:, None], albedo, np.repeat(roof[:, None], 3, axis=1))
+    albedo = np.empty((len(points), 3))
+    # The wall itself (brick or plaster, with grime streaks) shows outside the windows and doors only.
+    walls = np.flatnonzero(~inside)
+    if walls.size:
+        w_along, w_height, w_salt, w_footprint = along[walls], height[walls], salt[walls], footprint[walls]
+        is_brick = style[walls] == 0
+        shade = np.empty(walls.size)
+        bricks, plasters = np.flatnonzero(is_brick), np.flatnonzero(~is_brick)
+        if bricks.size:
+            shade[bricks] = _brick(w_along[bricks], w_height[bricks], w_salt[bricks], w_footprint[bricks])
+        if plasters.size:
+            shade[plasters] = 1.0 + 0.18 * fractal_noise(
+                w_along[plasters], w_height[plasters], w_salt[plasters], scale=3.0, octaves=5,
+                footprint=w_footprint[plasters],
+            )
+        streaks = fractal_noise(w_along * 3, w_height * 0.4, w_salt + 9, scale=2.0, octaves=2, footprint=w_footprint)
+        grime = 1.0 - 0.12 * np.clip(streaks, 0, 1)
+        shade *= grime
+        put_rows(albedo, walls, take_rows(colour, walls) * shade[:, None])
+    openings = np.flatnonzero(inside)
+    if openings.size:
+        o_floor, o_door, o_frame = floor[openings], is_door[openings], frame[openings]
+        lit = hash_to_unit(bay[openings], o_floor, salt[openings].astype(np.int64) + 3)
+        glass = np.stack([0.10 + 0.05 * lit, 0.13 + 0.05 * lit, 0.17 + 0.06 * lit], axis=1)
+        glass = glass * (1 + 0.3 * (in_floor[openings] - bottom[openings])[:, None] / 1.4)
+        door = np.array([0.25, 0.15, 0.08]) * (0.8 + 0.4 * lit[:, None])
+        opening = np.where(o_door[:, None], door, glass)
+        put_rows(albedo, openings, np.where(o_frame[:, None], 0.75, opening))
+    return albedo
 
 
 def _car_paint(points, normals, params, footprint):
@@ -135,7 +194,7 @@ def _car_glass(points, normals, params, footprint):
 
 
 def _tyre(points, normals, params, footprint, prims, ids):
-    centre = 0.5 * (prims.lo[ids] + prims.hi[ids])
+    centre = 0.5 * (take_rows(prims.lo, ids) + take_rows(prims.hi, ids))
     axis = prims.axis[ids].astype(np.int64)
     onehot = np.eye(3)[axis]
     radial = np.linalg.norm((points - centre) * (1 - onehot), axis=1)
@@ -150,7 +209,7 @@ def _metal(points, normals, params, footprint):
 
 
 def _sign(points, normals, params, footprint, prims, ids):
-    lo, hi = prims.lo[ids], prims.hi[ids]
+    lo, hi = take_rows(prims.lo, ids), take_rows(prims.hi, ids)
     centre = 0.5 * (lo + hi)
     half = 0.5 * (hi - lo)
     thin = np.argmin(half, axis=1)  # the axis the plate faces along
@@ -208,21 +267,28 @@ def albedo(
 
     ids: (M,) primitive index or raycast.GROUND; footprint: (M,) metres per pixel.
     """
-    out = np.zeros((len(ids), 3))
+    out = np.empty((len(ids), 3))  # every row is written below
     ground = ids < 0
-    if ground.any():
-        out[ground] = asphalt(points[ground], footprint[ground], world_salt)
-    if (~ground).any():
-        idx = np.flatnonzero(~ground)
-        materials = prims.material[ids[idx]]
-        for material in np.unique(materials):
-            sel = idx[materials == material]
-            args = (points[sel], normals[sel], prims.params[ids[sel]], footprint[sel])
-            if material in _SIMPLE:
-                out[sel] = _SIMPLE[material](*args)
+    on_ground = np.flatnonzero(ground)
+    if on_ground.size:
+        put_rows(out, on_ground, asphalt(take_rows(points, on_ground), footprint[on_ground], world_salt))
+    idx = np.flatnonzero(~ground)
+    if idx.size:
+        object_ids = ids[idx]
+        materials = prims.material[object_ids]
+        present = np.flatnonzero(np.bincount(materials)) if materials.min() >= 0 else np.unique(materials)
+        for material in present.tolist():
+            if len(present) == 1:
+                sel, sel_ids = idx, object_ids
             else:
-                out[sel] = _WITH_GEOMETRY[int(material)](*args, prims, ids[sel])
-    return np.clip(out, 0.0, 1.0)
+                chosen = materials == material
+                sel, sel_ids = idx[chosen], object_ids[chosen]
+            args = (take_rows(points, sel), take_rows(normals, sel), take_rows(prims.params, sel_ids), footprint[sel])
+            if material in _SIMPLE:
+                put_rows(out, sel, _SIMPLE[material](*args))
+            else:
+                put_rows(out, sel, _WITH_GEOMETRY[material](*args, prims, sel_ids))
+    return np.clip(out, 0.0, 1.0, out=out)
 
 
 def shade(albedo_rgb: np.ndarray, normals: np.ndarray, sun_direction: np.ndarray) -> np.ndarray:

@@ -2,6 +2,11 @@
 scan projected through the calibration, stacked.
 
     python -m superdepth.data.synthetic.preview [--out docs/synthetic_world.png] [--drive D] [--frame K]
+                                                [--odometry-drives N] [--odometry-frames F]
+
+Any drive of the default world with its long odometry drives (indices 10 .. 10 + N - 1) can be drawn; its poses
+are the world's own (WorldSpec.vehicle_poses: path.long_drive_path for the long drives), so the frame shows the
+place the world renders there. The sensor noise is drawn from a fixed generator, not the world's per frame one.
 """
 
 from __future__ import annotations
@@ -13,7 +18,7 @@ import numpy as np
 
 from .render import DriveScene, SensorModel, render_frame
 from .rig import make_rig
-from .world import DEFAULT_HEIGHT, DEFAULT_WIDTH, WorldSpec, drive_path
+from .world import DEFAULT_ODOMETRY_DRIVES, DEFAULT_ODOMETRY_FRAMES, WorldSpec
 
 
 def lidar_depth_image(points: np.ndarray, projection: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -34,15 +39,40 @@ def lidar_depth_image(points: np.ndarray, projection: np.ndarray, width: int, he
     return image
 
 
-def make_preview(out: Path, drive: int, frame: int, seed: int = 0) -> Path:
+def preview_spec(seed: int = 0, odometry_drives: int = DEFAULT_ODOMETRY_DRIVES,
+                 odometry_frames: int = DEFAULT_ODOMETRY_FRAMES) -> WorldSpec:
+    """The world the preview draws from: the default world (its depth drives) with its long odometry drives."""
+    return WorldSpec(seed=seed, odometry=True, odometry_drives=odometry_drives, odometry_frames=odometry_frames)
+
+
+def check_drive_frame(spec: WorldSpec, drive: int, frame: int) -> None:
+    """ValueError unless `spec`'s world has 0-based drive `drive` and its frame `frame`."""
+    frames = spec.drive_frames()
+    if isinstance(drive, bool) or not isinstance(drive, (int, np.integer)) or not 0 <= drive < len(frames):
+        raise ValueError(f"drive must be 0 .. {len(frames) - 1} ({spec.drives} depth drives, then "
+                         f"{len(spec.long_drives())} long odometry drives), got {drive!r}")
+    if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)) or not 0 <= frame < frames[drive]:
+        raise ValueError(f"frame must be 0 .. {frames[drive] - 1} for drive {drive}, got {frame!r}")
+
+
+def preview_poses(spec: WorldSpec, drive: int, frame: int) -> np.ndarray:
+    """Vehicle-to-world poses of 0-based drive `drive` of `spec`'s world, as the world renders it (ValueError for
+    a drive or frame the world does not have)."""
+    check_drive_frame(spec, drive, frame)
+    return spec.vehicle_poses(drive)
+
+
+def make_preview(out: Path, drive: int, frame: int, seed: int = 0, *,
+                 odometry_drives: int = DEFAULT_ODOMETRY_DRIVES,
+                 odometry_frames: int = DEFAULT_ODOMETRY_FRAMES) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    spec = WorldSpec(seed=seed)
-    rig = make_rig(DEFAULT_WIDTH, DEFAULT_HEIGHT)
-    poses = drive_path(seed, drive, max(spec.frames, frame + 1))
+    spec = preview_spec(seed, odometry_drives, odometry_frames)
+    rig = make_rig(spec.width, spec.height)
+    poses = preview_poses(spec, drive, frame)
     scene = DriveScene.build(seed, poses)
     rendered = render_frame(scene, rig, poses[frame], SensorModel(), np.random.default_rng(0))
     rect = np.eye(4)
@@ -78,12 +108,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("docs/synthetic_world.png"))
     spec = WorldSpec()
     parser.add_argument("--drive", type=int, default=spec.split_drives()["test"][0],
-                        help="0-based drive (default: the first test drive)")
+                        help=f"0-based drive (default: the first test drive); {spec.drives} and up are the long "
+                        "odometry drives")
     parser.add_argument("--frame", type=int, default=2)
+    parser.add_argument("--odometry-drives", type=int, default=DEFAULT_ODOMETRY_DRIVES,
+                        help="long drives of the world (as superdepth-synth --odometry-drives)")
+    parser.add_argument("--odometry-frames", type=int, default=DEFAULT_ODOMETRY_FRAMES,
+                        help="frames per long drive (as superdepth-synth --odometry-frames)")
     args = parser.parse_args(argv)
-    if args.drive < 0 or args.frame < 0:
-        parser.error(f"--drive and --frame must be >= 0, got {args.drive}, {args.frame}")
-    print(make_preview(args.out, args.drive, args.frame))
+    try:
+        check_drive_frame(preview_spec(0, args.odometry_drives, args.odometry_frames), args.drive, args.frame)
+    except ValueError as error:
+        parser.error(str(error))
+    print(make_preview(args.out, args.drive, args.frame, odometry_drives=args.odometry_drives,
+                       odometry_frames=args.odometry_frames))
     return 0
 
 

@@ -65,9 +65,27 @@ class Primitives:
         )
 
     def subset(self, index: np.ndarray) -> Primitives:
-        return Primitives(
-            self.lo[index], self.hi[index], self.kind[index], self.axis[index], self.material[index], self.params[index]
-        )
+        index = np.asarray(index)
+        if index.dtype == bool:
+            index = np.flatnonzero(index)
+        columns = (self.lo, self.hi, self.kind, self.axis, self.material, self.params)
+        return Primitives(*(take_rows(a, index) for a in columns))
+
+
+def take_rows(array: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """array[index] for an integer index array: the same copy, several times faster for 2-D rows."""
+    return np.take(array, index, axis=0)
+
+
+def put_rows(out: np.ndarray, index: np.ndarray, values: np.ndarray | float) -> None:
+    """out[index] = values for an integer index array (values broadcast to (len(index), ...)), writing
+    the rows of a C-contiguous 2-D float array as single items, which is several times faster."""
+    if out.ndim == 2 and out.flags.c_contiguous and out.shape[1] > 0:
+        values = np.broadcast_to(np.asarray(values, dtype=out.dtype), (len(index), out.shape[1]))
+        row = np.dtype((np.void, out.dtype.itemsize * out.shape[1]))
+        np.put(out.view(row).reshape(-1), index, np.ascontiguousarray(values).view(row).reshape(-1))
+    else:
+        out[index] = values
 
 
 def _empty() -> Primitives:

@@ -1,6 +1,13 @@
 """The synthetic world on disk: what it contains (WorldSpec), and ensure_world, which renders it
 into the KITTI raw and odometry layouts, resumes a half-written one and reuses a complete one.
 
+Drives, numbered 0, 1, ... in this order (raw folder drive_NNNN = index + 1, odometry sequence XX = index):
+  the `drives` depth drives of `frames` frames each (~1 m apart): train / val / test of the raw splits;
+  with odometry, `odometry_drives` (>= 2, default 2) long drives of `odometry_frames` frames each
+  (path.long_drive_path: 0-15 m/s, turns, stops), indices drives .. drives + odometry_drives - 1. Every long
+  drive but the last is in the raw train split (as KITTI's Eigen train split holds the drives of odometry
+  sequences); the last is in no raw split: the held-out odometry test sequence.
+
 Layout under root:
   world.json                                  spec + {"complete": true} once everything is written
   raw/<DATE>/calib_{cam_to_cam,velo_to_cam,imu_to_velo}.txt
@@ -23,27 +30,43 @@ from pathlib import Path
 import numpy as np
 
 from . import kitti_format as kf
-from .path import FRAME_RATE_HZ, drive_path
-from .render import MAX_DEPTH_M, DriveScene, SensorModel, render_frame
+from .path import FRAME_RATE_HZ, drive_path, vehicle_path
+from .render import (MAX_DEPTH_M, DriveScene, FrameRender, SensorModel, render_camera, render_frame, render_lidar,
+                     to_srgb8)
 from .rig import Rig, make_rig
 
 # 1.1: calibration files in KITTI's 1-based pixel convention; 1.2: poses/XX.txt hold camera 0's poses (1.1 wrote
-# camera 2's there).
-GENERATOR_VERSION = "1.2"
-# Versions whose frames, calibration and splits are byte-identical to this version's: a world of one of them is
-# upgraded by rewriting its odometry files only, not re-rendered.
-SAME_FRAMES_VERSIONS = ("1.1",)
+# camera 2's there); 1.3: the long odometry drives drive as a car does (path.long_drive_path: cruise speeds of
+# 6-15 m/s, slowing for turns, stops of 2-5 s at standstill), where 1.2's moved ~1 m every frame, which a
+# constant-velocity guess scored well on; and every long drive but the last is in the raw layout's train split, as
+# KITTI's Eigen train split holds the odometry sequences' drives. The depth drives are unchanged. Also in 1.3: the
+# number of long drives is WorldSpec.odometry_drives; a world.json without it (1.2, or 1.3 before the count was a
+# parameter) has RECORDED_ODOMETRY_DRIVES = 2, as every world had then.
+GENERATOR_VERSION = "1.3"
+# Older versions whose depth drives (frames, calibration, and the splits of a world without long drives) are
+# byte-identical to this version's, each with what else of theirs is stale: a world of one of them is upgraded in
+# place, keeping its depth drives' frames ("poses": every poses/XX.txt is rewritten; "long drives": the long
+# odometry drives are re-rendered and the splits rewritten). A world without long drives re-renders nothing.
+UPGRADABLE_VERSIONS = {"1.1": ("poses", "long drives"), "1.2": ("long drives",)}
 DATE = "2030_01_01"  # a date no real KITTI recording has
 SPLIT_NAME = "synthetic"
 WORLD_FILE = "world.json"
 LOCK_FILE = ".superdepth-synth.lock"
-ODOMETRY_DRIVES = 2
+# Long odometry drives of a world with odometry (WorldSpec.odometry_drives): three to train on and one held out.
+# A pose net trained on one long drive memorised its appearance and did not generalise to the held-out one;
+# three drives (three districts of the city) did (docs/odometry.md).
+DEFAULT_ODOMETRY_DRIVES = 4
+# What a recorded spec without that key (a world.json written before the count was a parameter) had.
+RECORDED_ODOMETRY_DRIVES = 2
 
 DEFAULT_DRIVES = 10
 DEFAULT_FRAMES = 40
 DEFAULT_WIDTH = 640
 DEFAULT_HEIGHT = 192
-DEFAULT_ODOMETRY_FRAMES = 1200  # 950-1100 m (slower in turns): the 800 m segments of the odometry metric exist
+# 155 s at 10 Hz: 1123, 1122, 1067 and 1019 m for seed 0 (drives 10-13; a mean of 6.6-7.5 m/s, stops included, on
+# the city's 70 m blocks), so the 800 m segments of the odometry metric exist on every drive (at 1500 frames the
+# held-out drive 13 is 994 m). 7-12 % of the frames stand still at stops and render almost for free.
+DEFAULT_ODOMETRY_FRAMES = 1550
 
 
 class WorldError(RuntimeError):
@@ -52,8 +75,12 @@ class WorldError(RuntimeError):
 
 @dataclass(frozen=True)
 class WorldSpec:
-    """Everything that determines the world's bytes. drives x frames: the depth drives (split into
-    train / val / test); with odometry, ODOMETRY_DRIVES extra drives of odometry_frames frames."""
+    """Everything that determines the world's bytes. drives x frames: the depth drives (0 .. drives - 1, split
+    into train / val / test); with odometry, odometry_drives long drives of odometry_frames frames after them
+    (drives .. drives + odometry_drives - 1, path.long_drive_path): all but the last join the train split, the
+    last is in no split (the held-out odometry test sequence). Every drive is also an odometry sequence.
+    odometry_drives must be >= 2 (one to train on, one held out); like odometry_frames it is ignored, and left
+    out of to_dict() (so of world.json), without odometry."""
 
     drives: int = DEFAULT_DRIVES
     frames: int = DEFAULT_FRAMES
@@ -62,11 +89,12 @@ class WorldSpec:
     seed: int = 0
     odometry: bool = False
     odometry_frames: int = DEFAULT_ODOMETRY_FRAMES
+    odometry_drives: int = DEFAULT_ODOMETRY_DRIVES
     sensor: SensorModel = field(default_factory=SensorModel)
     generator_version: str = GENERATOR_VERSION
 
     def __post_init__(self) -> None:
-        for name in ("drives", "frames", "width", "height", "seed", "odometry_frames"):
+        for name in ("drives", "frames", "width", "height", "seed", "odometry_frames", "odometry_drives"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                 raise TypeError(f"{name} must be an int, got {type(value).__name__} {value!r}")
@@ -86,29 +114,45 @@ class WorldSpec:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
         if self.odometry_frames < 2:
             raise ValueError(f"odometry_frames must be >= 2, got {self.odometry_frames}")
+        if self.odometry_drives < 2:
+            raise ValueError(f"odometry_drives must be >= 2 (at least one long drive in the train split and one held "
+                             f"out as the odometry test sequence), got {self.odometry_drives}")
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["sensor"] = self.sensor.to_dict()
-        if not self.odometry:
+        if not self.odometry:  # so a world without long drives records what it did before they existed
             d.pop("odometry_frames")
+            d.pop("odometry_drives")
         return d
 
     def drive_frames(self) -> list[int]:
         """Frames of every drive, depth drives first, then the long odometry drives."""
-        extra = [self.odometry_frames] * ODOMETRY_DRIVES if self.odometry else []
-        return [self.frames] * self.drives + extra
+        return [self.frames] * self.drives + [self.odometry_frames] * len(self.long_drives())
+
+    def long_drives(self) -> list[int]:
+        """0-based indices (= odometry sequence numbers) of the long odometry drives, [] without odometry: all but
+        the last are in the train split, the last is the held-out odometry test sequence."""
+        return list(range(self.drives, self.drives + self.odometry_drives)) if self.odometry else []
 
     def split_drives(self) -> dict[str, list[int]]:
-        """0-based drive indices of each split: the last ~20 % test, ~10 % before them val, the rest train."""
+        """0-based drive indices of each split: of the depth drives, the last ~20 % test, ~10 % before them val,
+        the rest train; with odometry, train also holds every long drive but the last (indices drives ..
+        drives + odometry_drives - 2, the odometry sequences of the same numbers), as KITTI's Eigen train split
+        holds odometry sequences' drives. The last long drive is in no split: the held-out odometry test
+        sequence."""
         n_test = max(1, int(round(0.2 * self.drives)))
         n_val = max(1, int(round(0.1 * self.drives)))
         n_train = self.drives - n_test - n_val
         return {
-            "train": list(range(n_train)),
+            "train": list(range(n_train)) + self.long_drives()[:-1],
             "val": list(range(n_train, n_train + n_val)),
             "test": list(range(n_train + n_val, self.drives)),
         }
+
+    def vehicle_poses(self, drive: int) -> np.ndarray:
+        """Vehicle-to-world poses (frames, 4, 4) of 0-based drive `drive` of this world."""
+        return vehicle_path(self.seed, drive, self.drive_frames()[drive], self.drives)
 
 
 def drive_name(drive: int) -> str:
@@ -116,21 +160,24 @@ def drive_name(drive: int) -> str:
     return f"{DATE}_drive_{drive + 1:04d}_sync"
 
 
-def camera_poses(seed: int, drive: int, frames: int, rig: Rig, camera: int = 2) -> np.ndarray:
-    """Rectified camera `camera` (0, 2 or 3) to world poses (frames, 4, 4), world = z-up city frame.
-    The renderer's images are camera 2's (image_02) and camera 3's (image_03)."""
+def camera_poses(seed: int, drive: int, frames: int, rig: Rig, camera: int = 2, *,
+                 drives: int = DEFAULT_DRIVES) -> np.ndarray:
+    """Rectified camera `camera` (0, 2 or 3) to world poses (frames, 4, 4), world = z-up city frame, of drive
+    `drive` of a world of `drives` depth drives (WorldSpec.drives: drive >= drives is a long odometry drive,
+    which drives differently). The renderer's images are camera 2's (image_02) and camera 3's (image_03)."""
     vehicle_from_camera = {0: rig.vehicle_from_cam0, 2: rig.vehicle_from_cam2, 3: rig.vehicle_from_cam3}
     if isinstance(camera, bool) or camera not in vehicle_from_camera:
         raise ValueError(f"camera must be 0, 2 or 3, got {camera!r}")
-    return drive_path(seed, drive, frames) @ vehicle_from_camera[camera]
+    return vehicle_path(seed, drive, frames, drives) @ vehicle_from_camera[camera]
 
 
-def odometry_poses(seed: int, drive: int, frames: int, rig: Rig) -> np.ndarray:
+def odometry_poses(seed: int, drive: int, frames: int, rig: Rig, *, drives: int = DEFAULT_DRIVES) -> np.ndarray:
     """KITTI odometry poses (frames, 4, 4), as poses/XX.txt holds them: rectified camera 0 to the first
-    frame's camera 0. Equals C @ P2_rel(t) @ C^-1 with P2_rel camera 2's poses relative to its first and
-    C = inv(vehicle_from_cam0) @ vehicle_from_cam2 (camera 2 to camera 0, the offset P_rect_02 encodes),
-    so a reader that appends the calibration's camera-2 offset gets camera 2's trajectory exactly."""
-    poses = camera_poses(seed, drive, frames, rig, camera=0)
+    frame's camera 0 (`drives` as in camera_poses). Equals C @ P2_rel(t) @ C^-1 with P2_rel camera 2's poses
+    relative to its first and C = inv(vehicle_from_cam0) @ vehicle_from_cam2 (camera 2 to camera 0, the offset
+    P_rect_02 encodes), so a reader that appends the calibration's camera-2 offset gets camera 2's trajectory
+    exactly."""
+    poses = camera_poses(seed, drive, frames, rig, camera=0, drives=drives)
     return np.linalg.inv(poses[0]) @ poses
 
 
@@ -158,10 +205,20 @@ def _read_world_file(root: Path) -> dict | None:
         ) from error
 
 
+def _recorded_spec(recorded: dict) -> dict:
+    """The spec a world.json records, completed with what an older world.json leaves implicit: a world with
+    long drives written before odometry_drives was a parameter has RECORDED_ODOMETRY_DRIVES of them."""
+    spec = dict(recorded.get("spec", {}))
+    if spec.get("odometry") is True and "odometry_drives" not in spec:
+        spec["odometry_drives"] = RECORDED_ODOMETRY_DRIVES
+    return spec
+
+
 def _check_same_world(root: Path, recorded: dict, spec: WorldSpec) -> None:
     wanted = spec.to_dict()
-    for key in sorted(set(wanted) | set(recorded.get("spec", {}))):
-        have = recorded.get("spec", {}).get(key, "<missing>")
+    have_spec = _recorded_spec(recorded)
+    for key in sorted(set(wanted) | set(have_spec)):
+        have = have_spec.get(key, "<missing>")
         if have != wanted.get(key, "<missing>"):
             raise WorldError(
                 f"{root} holds a synthetic world with {key}={have!r}, but {key}={wanted.get(key, '<missing>')!r} was "
@@ -231,22 +288,59 @@ def _all_files_present(root: Path, spec: WorldSpec) -> bool:
     return all(p.exists() for p in needed)
 
 
+def _render_noise_free(scene: DriveScene, rig: Rig, vehicle_pose: np.ndarray) -> tuple:
+    """render_frame's scene part, before the sensor: (left CameraRender, right CameraRender, lidar)."""
+    prims = scene.near(vehicle_pose[:3, 3], MAX_DEPTH_M + 20.0)
+    left = render_camera(scene, prims, rig, vehicle_pose @ rig.vehicle_from_cam2)
+    right = render_camera(scene, prims, rig, vehicle_pose @ rig.vehicle_from_cam3)
+    lidar = render_lidar(scene, prims, rig, vehicle_pose @ rig.vehicle_from_lidar)
+    return left, right, lidar
+
+
+def _through_sensor(noise_free: tuple, sensor: SensorModel, noise_rng: np.random.Generator,
+                    right_gain: float) -> FrameRender:
+    """render_frame's sensor part: what render_frame returns for the pose `noise_free` was rendered at (a test
+    checks the two halves together against render_frame, byte for byte)."""
+    left, right, lidar = noise_free
+    shape = left.radiance.shape
+    if sensor is not None and sensor.noise_std > 0:
+        noise_l = noise_rng.normal(0.0, sensor.noise_std, shape)
+        noise_r = noise_rng.normal(0.0, sensor.noise_std, shape)
+    else:
+        noise_l = noise_r = None
+    return FrameRender(left=to_srgb8(left.radiance, 1.0, noise_l), right=to_srgb8(right.radiance, right_gain, noise_r),
+                       depth_left=left.depth, depth_right=right.depth, lidar=lidar)
+
+
 def _render_frames(root: Path, spec: WorldSpec, drive: int, frames: int, todo: list[int]) -> int:
     """Render and write frames `todo` of a drive of `frames` frames; returns how many were written.
 
     A pure function of (spec, drive, frame) per frame (noise generators are seeded per frame), so
     frames can be rendered in any order, by any process, and re-rendered after an interruption.
+    Where the vehicle stands still (a long drive's stop: consecutive poses exactly equal) the scene is
+    rendered once and only the sensor noise, drawn per frame, differs: the same bytes as rendering each
+    frame anew, at almost no cost.
     """
     rig = make_rig(spec.width, spec.height)
     drive_dir = root / "raw" / DATE / drive_name(drive)
-    vehicle_poses = drive_path(spec.seed, drive, frames)
+    vehicle_poses = vehicle_path(spec.seed, drive, frames, spec.drives)
     oxts = kf.oxts_lines(vehicle_poses @ rig.vehicle_from_imu, FRAME_RATE_HZ)
     scene = DriveScene.build(spec.seed, vehicle_poses)
     gain_rng = np.random.default_rng([spec.seed, 4 << 20, drive])
     right_gain = 1.0 + spec.sensor.exposure_spread * (2.0 * gain_rng.random() - 1.0)
+    todo_set = set(todo)
+    held = None  # (pose, noise-free render) while the vehicle stands still there
     for k in todo:
         noise_rng = np.random.default_rng([spec.seed, 5 << 20, drive, k])
-        frame = render_frame(scene, rig, vehicle_poses[k], spec.sensor, noise_rng, right_gain)
+        pose = vehicle_poses[k]
+        if held is not None and np.array_equal(held[0], pose):
+            frame = _through_sensor(held[1], spec.sensor, noise_rng, right_gain)
+        elif k + 1 in todo_set and np.array_equal(vehicle_poses[k + 1], pose):  # a stop begins (or the task does)
+            held = (pose, _render_noise_free(scene, rig, pose))
+            frame = _through_sensor(held[1], spec.sensor, noise_rng, right_gain)
+        else:
+            held = None
+            frame = render_frame(scene, rig, pose, spec.sensor, noise_rng, right_gain)
         left, right, lidar, depth_l, depth_r, oxts_file = _frame_files(drive_dir, k)
         kf.write_bytes_atomic(left, kf.png_bytes(frame.left))
         kf.write_bytes_atomic(right, kf.png_bytes(frame.right))
@@ -307,15 +401,20 @@ def _write_odometry(root: Path, spec: WorldSpec, rig: Rig) -> None:
             kf.link_or_copy(raw / "velodyne_points" / "data" / f"{k:010d}.bin", sequence / "velodyne" / f"{k:06d}.bin")
         kf.write_text_atomic(sequence / "calib.txt", calib)
         kf.write_text_atomic(sequence / "times.txt", kf.times_text(frames, FRAME_RATE_HZ))
-        poses = odometry_poses(spec.seed, drive, frames, rig)
+        poses = odometry_poses(spec.seed, drive, frames, rig, drives=spec.drives)
         kf.write_text_atomic(root / "odometry" / "poses" / f"{drive:02d}.txt", kf.poses_text(poses))
 
 
+def _split_frames(split: str, frames: int) -> range:
+    """Frames of a drive of `frames` frames listed in `split`: train and val frames keep a neighbour on each side
+    for the temporal (pose) loss."""
+    return range(frames) if split == "test" or frames < 3 else range(1, frames - 1)
+
+
 def _write_splits(root: Path, spec: WorldSpec) -> None:
+    drive_frames = spec.drive_frames()
     for split, drives in spec.split_drives().items():
-        # Train and val frames keep a neighbour on each side for the temporal (pose) loss.
-        frames = range(spec.frames) if split == "test" or spec.frames < 3 else range(1, spec.frames - 1)
-        lines = [f"{DATE}/{drive_name(d)} {k} l\n" for d in drives for k in frames]
+        lines = [f"{DATE}/{drive_name(d)} {k} l\n" for d in drives for k in _split_frames(split, drive_frames[d])]
         kf.write_text_atomic(root / "splits" / SPLIT_NAME / f"{split}_files.txt", "".join(lines))
 
 
@@ -330,6 +429,7 @@ def ensure_world(
     progress: bool = True,
     odometry: bool = False,
     odometry_frames: int = DEFAULT_ODOMETRY_FRAMES,
+    odometry_drives: int = DEFAULT_ODOMETRY_DRIVES,
     sensor_noise: bool = True,
     workers: int = 1,
 ) -> Path:
@@ -340,7 +440,10 @@ def ensure_world(
     parameters, so finished frames are kept and the rest rendered); a complete world of the same
     parameters is reused as is. Raises WorldError for a non-empty folder that is not a synthetic
     world, or one rendered with other parameters (naming the parameter), and ValueError / TypeError
-    for bad parameters. `odometry` adds ODOMETRY_DRIVES drives of `odometry_frames` frames (~1 m each).
+    for bad parameters. `odometry` adds `odometry_drives` (>= 2) long drives of `odometry_frames` frames (0-1.5 m
+    apart, with turns and stops: path.long_drive_path), drive indices and odometry sequences drives ..
+    drives + odometry_drives - 1: every one but the last joins the raw train split, the last is in no raw split
+    (the held-out odometry test sequence); world.json's splits and odometry_sequences list them.
     `sensor_noise` False renders noise-free images with equal exposure in both cameras (the default
     adds SensorModel's mild read noise and exposure difference). `workers` processes render in
     parallel; the bytes written do not depend on it. Concurrent calls on one root (e.g. one per
@@ -348,7 +451,7 @@ def ensure_world(
     since deleted is completed again (a stat of every expected file, ~10 ms for the default world).
     """
     spec = WorldSpec(drives=drives, frames=frames, width=width, height=height, seed=seed, odometry=odometry,
-                     odometry_frames=odometry_frames,
+                     odometry_frames=odometry_frames, odometry_drives=odometry_drives,
                      sensor=SensorModel() if sensor_noise else SensorModel(noise_std=0.0, exposure_spread=0.0))
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an int >= 1, got {workers!r}")
@@ -372,6 +475,18 @@ def _remove_rendered(root: Path) -> None:
     (root / WORLD_FILE).unlink(missing_ok=True)
 
 
+def _drop_stale(root: Path, spec: WorldSpec, stale: tuple[str, ...]) -> None:
+    """Delete what UPGRADABLE_VERSIONS names as stale in an older world of `spec`, before it is completed."""
+    if "poses" in stale:
+        shutil.rmtree(root / "odometry" / "poses", ignore_errors=True)
+    if "long drives" in stale and spec.odometry:
+        for drive in range(spec.drives, len(spec.drive_frames())):
+            shutil.rmtree(root / "raw" / DATE / drive_name(drive), ignore_errors=True)
+            shutil.rmtree(root / "odometry" / "sequences" / f"{drive:02d}", ignore_errors=True)
+            (root / "odometry" / "poses" / f"{drive:02d}.txt").unlink(missing_ok=True)
+        shutil.rmtree(root / "splits", ignore_errors=True)
+
+
 def _ensure_locked(root: Path, spec: WorldSpec, workers: int, progress: bool) -> Path:
     recorded = _read_world_file(root)
     if recorded is None and any(p.name != LOCK_FILE for p in root.iterdir()):
@@ -379,13 +494,15 @@ def _ensure_locked(root: Path, spec: WorldSpec, workers: int, progress: bool) ->
     if recorded is not None:
         if recorded.get("generator") != "superdepth.data.synthetic":
             raise WorldError(f"{root / WORLD_FILE} was not written by superdepth.data.synthetic; choose another folder")
-        recorded_spec = recorded.get("spec", {})
+        recorded_spec = _recorded_spec(recorded)
         if recorded_spec.get("generator_version") != spec.generator_version:
-            if (recorded_spec.get("generator_version") in SAME_FRAMES_VERSIONS
-                    and {**recorded_spec, "generator_version": spec.generator_version} == spec.to_dict()):
-                # Only the odometry files differ from that version's: keep the frames, rewrite the rest below
-                # (an incomplete world rewrites its calibration, odometry files and splits).
-                shutil.rmtree(root / "odometry" / "poses", ignore_errors=True)
+            if recorded_spec.get("generator_version") in UPGRADABLE_VERSIONS:
+                # A world of other parameters is refused (naming the parameter), as one of this version is.
+                _check_same_world(root, {"spec": {**recorded_spec, "generator_version": spec.generator_version}}, spec)
+                # Keep the depth drives' frames, drop what that version got wrong; the rest is rewritten below
+                # (an incomplete world rewrites its calibration, odometry files and splits, and renders what is
+                # missing).
+                _drop_stale(root, spec, UPGRADABLE_VERSIONS[recorded_spec["generator_version"]])
                 recorded = {**recorded, "spec": spec.to_dict(), "complete": False}
             else:
                 # Our own world from another generator version: its files are stale derived data. Re-render them
@@ -453,4 +570,4 @@ def read_world_info(root: str | Path) -> dict:
 
 
 __all__ = ["WorldError", "WorldSpec", "ensure_world", "read_world_info", "drive_name", "camera_poses", "odometry_poses",
-           "DATE", "SPLIT_NAME"]
+           "drive_path", "vehicle_path", "DATE", "SPLIT_NAME"]

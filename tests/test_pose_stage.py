@@ -1,0 +1,113 @@
+"""The pose stage learns metric motion: with the true depth and model.freeze_depth, PoseNet alone is trained
+through the real SuperDepthModule and Trainer and must recover the true per-frame translation."""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+from pathlib import Path
+
+import lightning.pytorch as pl
+import pytest
+import torch
+from torch import nn
+
+from superdepth.data.datamodule import KittiDataModule
+from superdepth.data.kitti.raw import KittiRawDataset
+from superdepth.data.synthetic import ensure_world
+from superdepth.losses.objectives import MultiViewLoss, StereoLoss
+from superdepth.networks.posenet import PoseNet
+from superdepth.system import SuperDepthModule
+
+WIDTH, HEIGHT = 160, 48  # the world's own size: its dense depth needs no resampling
+SKY_DEPTH_M = 1000.0
+
+pytestmark = pytest.mark.filterwarnings("ignore:.*does not have many workers.*")
+
+
+def _key(image: torch.Tensor) -> str:
+    return hashlib.sha1(image.detach().float().contiguous().cpu().numpy().tobytes()).hexdigest()
+
+
+class TrueDisparity(nn.Module):
+    """A stand-in depth net: the true disparity (fraction of width) of every image it has a table entry for,
+    found by the image's bytes; one pyramid level, at the image size."""
+
+    def __init__(self, table: dict[str, torch.Tensor]) -> None:
+        super().__init__()
+        self.table = table
+        self.enabled = False  # FlipAugmentation reads it
+
+    def forward(self, image: torch.Tensor) -> list[torch.Tensor]:
+        return [torch.stack([self.table[_key(frame)] for frame in image])]
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory) -> Path:
+    # 3 depth drives (0: train) and 2 long drives: drive 3, in the train split, moves at 0.6-1.5 m per frame.
+    return ensure_world(tmp_path_factory.mktemp("pose") / "world", drives=3, frames=4, width=WIDTH, height=HEIGHT,
+                        odometry=True, odometry_drives=2, odometry_frames=40, progress=False)
+
+
+def _disparity_table(world: Path) -> dict[str, torch.Tensor]:
+    split = world / "splits" / "synthetic" / "train_files.txt"
+    dataset = KittiRawDataset(world / "raw", split, height=HEIGHT, width=WIDTH, gt="dense_png")
+    table = {}
+    for sample in dataset:
+        depth = sample["gt_depth"]
+        depth = torch.where(depth > 0, depth, torch.full_like(depth, SKY_DEPTH_M))
+        table[_key(sample["image"])] = sample["K"][0, 0] * sample["baseline"] / (depth * WIDTH)
+    return table
+
+
+def _datamodule(world: Path) -> KittiDataModule:
+    return KittiDataModule(
+        layout="raw", root=world / "raw", split_dir=world / "splits" / "synthetic", train_split="train_files.txt",
+        val_split=None, test_split=None, height=HEIGHT, width=WIDTH, batch_size=4, num_workers=0,
+        context_offsets=[-1, 1], gt=None, augment={"flip_probability": 0.0, "colour": None},
+    )
+
+
+def test_frozen_true_depth_drives_the_pose_net_to_the_true_translation(world):
+    torch.manual_seed(0)
+    module = SuperDepthModule(
+        depth_net=TrueDisparity(_disparity_table(world)),
+        stereo_loss=StereoLoss(),
+        optimizer=functools.partial(torch.optim.Adam, lr=5e-4, fused=True),
+        # 10 steps per epoch (40 triplets, batch 4), 60 epochs: the learning rate falls along a cosine to 5 %.
+        # Measured without the Trainer (seeds 0-2): 4-9 % error after 400 steps, about 4 % after 600.
+        scheduler=functools.partial(torch.optim.lr_scheduler.CosineAnnealingLR, T_max=60, eta_min=2.5e-5),
+        pose_net=PoseNet(num_context=2),
+        multiview_loss=MultiViewLoss(alpha=0.05),
+        stage="pose",
+        freeze_depth=True,
+    )
+    assert not any(p.requires_grad for p in module.depth_net.parameters())
+    trainer = pl.Trainer(max_steps=600, accelerator="cpu", logger=False, enable_checkpointing=False,
+                         enable_progress_bar=False, enable_model_summary=False, limit_val_batches=0)
+    trainer.fit(module, datamodule=_datamodule(world))
+    assert trainer.global_step == 600
+
+    # Every training triplet of the long drive: the predicted motion to the next frame against the truth.
+    module.eval()
+    datamodule = _datamodule(world)
+    datamodule.setup("fit")
+    errors, lengths = [], []
+    with torch.no_grad():
+        for batch in datamodule.train_dataloader():
+            long_drive = torch.tensor(["drive_0004" in d for d in batch["drive"]])
+            if not long_drive.any():
+                continue
+            predicted = module.pose_net(batch["image"], batch["context"]).transforms[long_drive, :, :3, 3]
+            true = batch["context_pose"][long_drive, :, :3, 3]
+            errors.append((predicted - true).norm(dim=-1).flatten())
+            lengths.append(true.norm(dim=-1).flatten())
+    error, length = torch.cat(errors).mean().item(), torch.cat(lengths).mean().item()
+    assert length > 0.5  # the long drive moves 0.6-1.5 m per frame
+    assert error < 0.1 * length, f"mean translation error {error:.3f} m for a mean motion of {length:.3f} m"
+
+
+def test_freeze_depth_needs_the_pose_stage():
+    with pytest.raises(ValueError, match="freeze_depth"):
+        SuperDepthModule(depth_net=TrueDisparity({}), stereo_loss=StereoLoss(),
+                         optimizer=functools.partial(torch.optim.Adam, lr=1e-4), freeze_depth=True)
