@@ -780,7 +780,7 @@ def test_stopped_frames_are_rendered_once_with_the_bytes_of_a_full_render(tmp_pa
         return wrapped
 
     monkeypatch.setattr(world_module, "render_frame", counting("render_frame", world_module.render_frame))
-    monkeypatch.setattr(world_module, "_render_noise_free", counting("noise_free", world_module._render_noise_free))
+    monkeypatch.setattr(world_module, "render_noise_free", counting("noise_free", world_module.render_noise_free))
     spec = world_module.WorldSpec(drives=3, frames=5, width=48, height=16)
     rig = make_rig(spec.width, spec.height)
     scene = DriveScene.build(spec.seed, poses)
@@ -800,3 +800,21 @@ def test_stopped_frames_are_rendered_once_with_the_bytes_of_a_full_render(tmp_pa
             written = [path.read_bytes() for path in world_module._frame_files(drive_dir, k)[:5]]
             assert written == expected[k], k
     assert expected[1][0] != expected[2][0] and expected[1][2:] == expected[2][2:]  # only the noise differs
+
+
+def test_relinking_a_linked_file_leaves_no_partial_behind(tmp_path):
+    """Upgrading or completing a world links its odometry files again; rename() of two links of one file is a
+    no-op, which used to leave a hidden `.partial` link per file (19200 in a 4 x 1550-frame world)."""
+    from superdepth.data.synthetic.kitti_format import link_or_copy
+
+    source, target = tmp_path / "raw.png", tmp_path / "odometry" / "000000.png"
+    source.write_bytes(b"frame")
+    link_or_copy(source, target)
+    link_or_copy(source, target)
+    assert sorted(p.name for p in target.parent.iterdir()) == ["000000.png"]
+    assert target.samefile(source)
+    # A target that is another file is still replaced by a link of the source.
+    other = tmp_path / "new.png"
+    other.write_bytes(b"new frame")
+    link_or_copy(other, target)
+    assert target.samefile(other) and sorted(p.name for p in target.parent.iterdir()) == ["000000.png"]

@@ -189,6 +189,10 @@ def link_or_copy(source: Path, target: Path) -> None:
     partial = target.with_name("." + target.name + PARTIAL_SUFFIX)
     if partial.exists():
         partial.unlink()
+    # Re-linking an existing world (an upgrade, a completed render) finds `target` already a link of `source`:
+    # rename() of two links of one file does nothing and would leave the `.partial` link behind.
+    if target.exists() and os.path.samefile(source, target):
+        return
     try:
         os.link(source, partial)
     except OSError:

@@ -262,11 +262,23 @@ def render_frame(
     right_gain: float = 1.0,
 ) -> FrameRender:
     """Render the stereo pair, both dense depths and the lidar scan at vehicle-to-world `vehicle_pose` (4, 4)."""
+    return through_sensor(render_noise_free(scene, rig, vehicle_pose), sensor, noise_rng, right_gain)
+
+
+def render_noise_free(scene: DriveScene, rig: Rig, vehicle_pose: np.ndarray) -> tuple:
+    """render_frame's scene part, before the sensor: (left CameraRender, right CameraRender, lidar)."""
     prims = scene.near(vehicle_pose[:3, 3], MAX_DEPTH_M + 20.0)
     left, right = _render_cameras(
         scene, prims, rig, [vehicle_pose @ rig.vehicle_from_cam2, vehicle_pose @ rig.vehicle_from_cam3]
     )
-    lidar = render_lidar(scene, prims, rig, vehicle_pose @ rig.vehicle_from_lidar)
+    return left, right, render_lidar(scene, prims, rig, vehicle_pose @ rig.vehicle_from_lidar)
+
+
+def through_sensor(noise_free: tuple, sensor: SensorModel | None, noise_rng: np.random.Generator,
+                   right_gain: float = 1.0) -> FrameRender:
+    """render_frame's sensor part: read noise (drawn from `noise_rng`) and the right camera's gain applied to a
+    :func:`render_noise_free` result. A stopped vehicle's frames share one noise-free render."""
+    left, right, lidar = noise_free
     shape = left.radiance.shape
     if sensor is not None and sensor.noise_std > 0:
         noise_l = noise_rng.normal(0.0, sensor.noise_std, shape)

@@ -31,8 +31,7 @@ import numpy as np
 
 from . import kitti_format as kf
 from .path import FRAME_RATE_HZ, drive_path, vehicle_path
-from .render import (MAX_DEPTH_M, DriveScene, FrameRender, SensorModel, render_camera, render_frame, render_lidar,
-                     to_srgb8)
+from .render import MAX_DEPTH_M, DriveScene, SensorModel, render_frame, render_noise_free, through_sensor
 from .rig import Rig, make_rig
 
 # 1.1: calibration files in KITTI's 1-based pixel convention; 1.2: poses/XX.txt hold camera 0's poses (1.1 wrote
@@ -288,30 +287,6 @@ def _all_files_present(root: Path, spec: WorldSpec) -> bool:
     return all(p.exists() for p in needed)
 
 
-def _render_noise_free(scene: DriveScene, rig: Rig, vehicle_pose: np.ndarray) -> tuple:
-    """render_frame's scene part, before the sensor: (left CameraRender, right CameraRender, lidar)."""
-    prims = scene.near(vehicle_pose[:3, 3], MAX_DEPTH_M + 20.0)
-    left = render_camera(scene, prims, rig, vehicle_pose @ rig.vehicle_from_cam2)
-    right = render_camera(scene, prims, rig, vehicle_pose @ rig.vehicle_from_cam3)
-    lidar = render_lidar(scene, prims, rig, vehicle_pose @ rig.vehicle_from_lidar)
-    return left, right, lidar
-
-
-def _through_sensor(noise_free: tuple, sensor: SensorModel, noise_rng: np.random.Generator,
-                    right_gain: float) -> FrameRender:
-    """render_frame's sensor part: what render_frame returns for the pose `noise_free` was rendered at (a test
-    checks the two halves together against render_frame, byte for byte)."""
-    left, right, lidar = noise_free
-    shape = left.radiance.shape
-    if sensor is not None and sensor.noise_std > 0:
-        noise_l = noise_rng.normal(0.0, sensor.noise_std, shape)
-        noise_r = noise_rng.normal(0.0, sensor.noise_std, shape)
-    else:
-        noise_l = noise_r = None
-    return FrameRender(left=to_srgb8(left.radiance, 1.0, noise_l), right=to_srgb8(right.radiance, right_gain, noise_r),
-                       depth_left=left.depth, depth_right=right.depth, lidar=lidar)
-
-
 def _render_frames(root: Path, spec: WorldSpec, drive: int, frames: int, todo: list[int]) -> int:
     """Render and write frames `todo` of a drive of `frames` frames; returns how many were written.
 
@@ -334,10 +309,10 @@ def _render_frames(root: Path, spec: WorldSpec, drive: int, frames: int, todo: l
         noise_rng = np.random.default_rng([spec.seed, 5 << 20, drive, k])
         pose = vehicle_poses[k]
         if held is not None and np.array_equal(held[0], pose):
-            frame = _through_sensor(held[1], spec.sensor, noise_rng, right_gain)
+            frame = through_sensor(held[1], spec.sensor, noise_rng, right_gain)
         elif k + 1 in todo_set and np.array_equal(vehicle_poses[k + 1], pose):  # a stop begins (or the task does)
-            held = (pose, _render_noise_free(scene, rig, pose))
-            frame = _through_sensor(held[1], spec.sensor, noise_rng, right_gain)
+            held = (pose, render_noise_free(scene, rig, pose))
+            frame = through_sensor(held[1], spec.sensor, noise_rng, right_gain)
         else:
             held = None
             frame = render_frame(scene, rig, pose, spec.sensor, noise_rng, right_gain)
