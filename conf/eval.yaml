@@ -1,6 +1,6 @@
 # `python -m superdepth.evaluate checkpoint=PATH` (console script superdepth-eval). Eigen protocol,
-# REFERENCE.md section 1. Without a data= choice the checkpoint's own data config (and test split) is used.
-# task=odometry: KITTI odometry protocol (REFERENCE.md section 5) of a pose-stage checkpoint, or of
+# Eigen et al., NIPS 2014. Without a data= choice the checkpoint's own data config (and test split) is used.
+# task=odometry: KITTI odometry protocol (Geiger et al., CVPR 2012) of a pose-stage checkpoint, or of
 # predictions=FOLDER holding XX.txt poses files; needs odometry-layout data (data=kitti_odometry or
 # data=synthetic_odometry, or the checkpoint's own data config when it is one).
 defaults:

@@ -12,7 +12,7 @@ from superdepth.networks.flip import FlipAugmentation, blend_flipped, border_ram
 
 
 def _reference_blend(d: np.ndarray, d_f: np.ndarray) -> np.ndarray:
-    # REFERENCE.md section 3, written out independently in float64.
+    # Godard et al., CVPR 2017, section 4.3, written out independently in float64.
     x = np.linspace(0.0, 1.0, d.shape[-1])
     m_l = 1.0 - np.clip(20.0 * (x - 0.05), 0.0, 1.0)
     m_r = 1.0 - np.clip(20.0 * ((1.0 - x) - 0.05), 0.0, 1.0)

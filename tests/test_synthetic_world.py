@@ -129,7 +129,8 @@ def test_right_image_warped_by_true_disparity_reconstructs_left(world):
 
 
 def project_lidar(world: Path, drive: Path, frame: int, pixel_offset: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """REFERENCE.md section 2: P_rect_02 @ R_rect_00 @ [R|T]_velo_to_cam; returns rows, cols, camera z."""
+    """KITTI raw devkit (Geiger et al., IJRR 2013): P_rect_02 @ R_rect_00 @ [R|T]_velo_to_cam; returns rows, cols,
+    camera z."""
     cam = parse_calib(world / "raw" / DATE / "calib_cam_to_cam.txt")
     velo = parse_calib(world / "raw" / DATE / "calib_velo_to_cam.txt")
     rect = np.eye(4)
@@ -150,7 +151,7 @@ def project_lidar(world: Path, drive: Path, frame: int, pixel_offset: int) -> tu
 
 
 def test_lidar_projected_with_calibration_agrees_with_dense_depth(world):
-    """REFERENCE.md section 2 as the standard tools do it, pixel = round(u) - 1: the calibration files are
+    """The KITTI raw devkit's projection as the standard tools do it, pixel = round(u) - 1: the calibration files are
     written in KITTI's 1-based pixel convention, so this lands on the rendered pixel. Without the -1 the
     same scan is one pixel off, which shows the convention is really exercised."""
     test_drives = json.loads((world / "world.json").read_text())["splits"]["test"]
@@ -222,7 +223,7 @@ def temporal_reconstruction_ratio(world: Path, index: int, frame: int, motion_si
     """L1 of frame `frame` reconstructed from frame + 1 (depth of `frame`, motion from the poses
     file, inverted if motion_sign < 0) over the L1 without warping, on pixels frame + 1 still sees."""
     cam = parse_calib(world / "raw" / DATE / "calib_cam_to_cam.txt")
-    # The files' principal point is 1-based (KITTI's convention, REFERENCE.md section 2); pixels here are 0-based.
+    # The files' principal point is 1-based (the KITTI raw devkit's convention); pixels here are 0-based.
     K = cam["P_rect_02"].reshape(3, 4)[:, :3] - np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
     drive = drives(world)[index]
     # poses/XX.txt is camera 0's trajectory; camera 2 sits at t_2 = P_rect_02[0, 3] / fx along camera 0's x.

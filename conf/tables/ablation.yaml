@@ -10,7 +10,7 @@ schedule: auto
 # Runs are folders <runs_dir>/<experiment>-<hash of its overrides>, shared with the other table drivers.
 runs_dir: runs/tables
 output: results/ablation
-# REFERENCE.md section 1: Garg crop, 80 m cap, metric scale from the stereo baseline (no median scaling).
+# Eigen et al., NIPS 2014: Garg crop, 80 m cap, metric scale from the stereo baseline (no median scaling).
 evaluation:
   crop: garg
   min_depth: 1.0e-3

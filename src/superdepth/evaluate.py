@@ -3,7 +3,7 @@
 Configuration ``conf/eval.yaml``. The split and its ground truth come from the checkpoint's own data config
 (the synthetic test split for a model trained on the world), or from a ``data=`` group choice with its keys
 (``data=kitti_eigen data.root=... data.gt=gt_depths.npz``); images are fed at the checkpoint's training
-resolution. Protocol (REFERENCE.md section 1): disparity resized to the GT size, then depth = f B / (d W);
+resolution. Protocol (Eigen et al., NIPS 2014; Garg crop): disparity resized to the GT size, then depth = f B / (d W);
 ``crop`` garg (default), eigen or null; ``max_depth`` 80 or 50; metric scale (stereo) or ``median_scaling``;
 ``post_process`` adds Godard's flip post-processing at test time.
 
@@ -15,7 +15,7 @@ Checkpoints are read as data only (``weights_only=True``).
 
 ``task=odometry`` (:func:`superdepth.evaluate_odometry.evaluate_odometry`) scores a pose-stage checkpoint, or
 ``predictions=FOLDER`` of KITTI ``XX.txt`` poses files, on odometry sequences (``data=kitti_odometry`` or
-``data=synthetic_odometry``): per-sequence t_rel / r_rel (KITTI devkit, REFERENCE.md section 5) and ATE with
+``data=synthetic_odometry``): per-sequence t_rel / r_rel (KITTI odometry devkit, Geiger et al., CVPR 2012) and ATE with
 train / test / overall averages (the paper's Table 2), into ``odometry_metrics.json``, ``odometry_table.md``,
 ``trajectories/XX.txt`` and ``plots/XX.png``.
 """

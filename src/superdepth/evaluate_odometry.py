@@ -2,7 +2,7 @@
 
 The pose net runs over every frame of each sequence; its motions between consecutive frames are chained into a
 trajectory of the left colour camera, which is expressed in camera 0's frame (the frame of ``poses/XX.txt``)
-and scored against the ground truth with the KITTI devkit's t_rel / r_rel (REFERENCE.md section 5) and the
+and scored against the ground truth with the KITTI devkit's t_rel / r_rel (Geiger et al., CVPR 2012) and the
 absolute trajectory error. ``predictions=FOLDER`` scores another method's ``FOLDER/XX.txt`` (KITTI poses
 format, camera 0) instead of a checkpoint.
 

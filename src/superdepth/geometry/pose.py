@@ -1,7 +1,8 @@
 """Rotations as log-quaternions and rigid transforms in SE(3).
 
-Rotation parameterisation of the paper (REFERENCE.md section 6): the logarithm ``v`` of a unit quaternion,
-``q = (cos|v|, sin|v| * v / |v|)``, so ``|v|`` is **half** the rotation angle. Quaternions are ``(w, x, y, z)``
+Rotation parameterisation of the SuperDepth paper (Pillai et al., ICRA 2019): the logarithm ``v`` of a unit
+quaternion, ``q = (cos|v|, sin|v| * v / |v|)``, so ``|v|`` is **half** the rotation angle. Quaternions are
+``(w, x, y, z)``
 (real part first, Hamilton convention); rotation matrices act on column vectors from the left.
 
 Poses are ``(..., 4, 4)`` homogeneous matrices ``[[R, t], [0, 1]]``; functions that read a pose also accept the

@@ -1,4 +1,4 @@
-"""Depth evaluation on the KITTI Eigen protocol (REFERENCE.md section 1).
+"""Depth evaluation on the KITTI Eigen protocol (Eigen et al., NIPS 2014; Garg et al., ECCV 2016 crop).
 
 Per-image errors on the valid pixels, the Garg / Eigen crops, the disparity-to-depth step of the protocol,
 and `DepthMetrics`, a torchmetrics `Metric` that averages the per-image errors over images and
@@ -70,7 +70,7 @@ def _validate_valid_pixels(gt: torch.Tensor, pred: torch.Tensor) -> None:
 
 
 def compute_depth_errors(gt: ArrayLike, pred: ArrayLike) -> dict[str, float]:
-    """Depth errors of one image on its valid pixels (REFERENCE.md section 1).
+    """Depth errors of one image on its valid pixels (Eigen et al., NIPS 2014).
 
     Args:
         gt: (N,) ground-truth depth in metres, positive and finite (numpy or torch).
@@ -203,7 +203,7 @@ def _median(values: torch.Tensor) -> torch.Tensor:
 
 
 class DepthMetrics(Metric):
-    """KITTI Eigen-protocol depth metrics, averaged over images (REFERENCE.md section 1).
+    """KITTI Eigen-protocol depth metrics, averaged over images (Eigen et al., NIPS 2014).
 
     Per image: valid mask = gt > min_depth & gt < max_depth & crop (crop taken at the GT size); optional
     median scaling pred *= median(gt) / median(pred) on the valid pixels; pred clamped to

@@ -1,6 +1,7 @@
 """Visual-odometry metrics: KITTI devkit t_rel / r_rel, ATE, and SfMLearner's 5-frame snippet ATE.
 
-REFERENCE.md section 5. Everything is computed in float64 numpy; inputs may be numpy or torch.
+The KITTI odometry devkit's evaluation (Geiger et al., CVPR 2012; the devkit's evaluate_odometry.cpp).
+Everything is computed in float64 numpy; inputs may be numpy or torch.
 Poses are camera-to-world, (N, 3, 4) or (N, 4, 4).
 """
 

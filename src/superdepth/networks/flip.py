@@ -3,7 +3,8 @@
 Godard et al. 2017 post-process a disparity map ``d`` with ``d_f``, the disparity predicted for the
 horizontally flipped image and flipped back: the left border (which the right camera cannot see, so the
 network learns a poor prior there) comes from ``d_f``, the right border from ``d``, the middle is their
-mean (REFERENCE.md section 3). SuperDepth runs the same blend inside the model, so the network is trained
+mean (Godard et al., CVPR 2017, section 4.3: monodepth's post-processing). SuperDepth runs the same blend
+inside the model, so the network is trained
 through it; under ``torch.no_grad`` it is the classic non-differentiable post-processing.
 """
 

@@ -76,7 +76,8 @@ def _homogeneous(matrix_3x4: np.ndarray) -> np.ndarray:
 
 
 # KITTI's projection matrices are read as the standard tools read them (the devkit's MATLAB code and its
-# Python ports, REFERENCE.md section 2): they give 1-based pixel coordinates, hence those tools' round(u) - 1.
+# Python ports; KITTI raw devkit, Geiger et al., IJRR 2013): they give 1-based pixel coordinates, hence those
+# tools' round(u) - 1.
 # superdepth's pixel centres are 0-based (grid_sample, align_corners=False), so intrinsics taken from a
 # projection matrix move the principal point by -1 px. The synthetic world writes its files the same way.
 ONE_BASED_TO_ZERO_BASED = np.array([[1.0, 0.0, -1.0], [0.0, 1.0, -1.0], [0.0, 0.0, 1.0]])
@@ -123,7 +124,7 @@ class RawCalibration:
         return stereo_baseline(self.P_rect[2], self.P_rect[3])
 
     def velo_to_image(self, camera: int = 2) -> np.ndarray:
-        """``(3, 4)`` projection of homogeneous velodyne points to ``camera``'s rectified image, REFERENCE.md 2."""
+        """``(3, 4)`` projection of homogeneous velodyne points to ``camera``'s rectified image (KITTI raw devkit)."""
         R_rect = np.eye(4)
         R_rect[:3, :3] = self.R_rect_00
         return self.P_rect[_check_camera(camera, self.P_rect)] @ R_rect @ self.velo_to_cam

@@ -74,7 +74,7 @@ def export_gt_depths(
         root: KITTI raw root.
         split_file: split in the common format; ``r`` lines export camera 3's ground truth.
         output: the ``.npz`` to write (parent folders are created).
-        source: ``"velodyne"`` (REFERENCE.md section 2) or ``"dense_png"`` (depth-benchmark PNGs).
+        source: ``"velodyne"`` (KITTI raw devkit, Geiger et al., IJRR 2013) or ``"dense_png"`` (depth-benchmark PNGs).
         vel_depth: for ``"velodyne"``: velodyne x as depth (the standard Eigen export) or camera z.
         dense_gt_root: KITTI depth-benchmark root for ``"dense_png"``, if not inside the raw drives.
         output_format: ``"superdepth"`` (pickle-free, see module docstring) or ``"monodepth2"``.

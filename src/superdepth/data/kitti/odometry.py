@@ -1,6 +1,6 @@
 """The KITTI odometry layout: sequences with stereo colour images, calibration and ground-truth poses.
 
-Layout (REFERENCE.md section 5), ``root`` being the folder that holds ``sequences`` and ``poses``
+Layout (Geiger et al., CVPR 2012), ``root`` being the folder that holds ``sequences`` and ``poses``
 (``dataset/`` in the official archives)::
 
     <root>/sequences/XX/image_2/%06d.png, image_3/%06d.png, calib.txt, times.txt

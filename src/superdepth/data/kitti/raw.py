@@ -1,6 +1,6 @@
 """The KITTI raw layout and its dataset: stereo pairs, temporal context, velodyne / dense ground truth.
 
-Layout (REFERENCE.md section 2)::
+Layout (KITTI raw devkit, Geiger et al., IJRR 2013)::
 
     <root>/<date>/calib_cam_to_cam.txt, calib_velo_to_cam.txt, calib_imu_to_velo.txt
     <root>/<date>/<date>_drive_NNNN_sync/image_02/data/%010d.png (or .jpg)   left colour

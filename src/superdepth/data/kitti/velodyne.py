@@ -1,4 +1,5 @@
-"""Ground-truth depth: velodyne scans projected into a camera (REFERENCE.md section 2), and depth-benchmark PNGs."""
+"""Ground-truth depth: velodyne scans projected into a camera (KITTI raw devkit, Geiger et al., IJRR 2013), and
+depth-benchmark PNGs."""
 
 from __future__ import annotations
 

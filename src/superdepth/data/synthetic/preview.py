@@ -77,7 +77,7 @@ def make_preview(out: Path, drive: int, frame: int, seed: int = 0, *,
     rendered = render_frame(scene, rig, poses[frame], SensorModel(), np.random.default_rng(0))
     rect = np.eye(4)
     rect[:3, :3] = rig.rect_from_cam0
-    projection = rig.projection(2) @ rect @ rig.cam0_from_lidar()  # REFERENCE.md section 2
+    projection = rig.projection(2) @ rect @ rig.cam0_from_lidar()  # the KITTI raw devkit (Geiger et al., IJRR 2013)
     sparse = lidar_depth_image(rendered.lidar, projection, rig.width, rig.height)
 
     fig, axes = plt.subplots(3, 1, figsize=(rig.width / 100, 3 * rig.height / 100 + 0.75), dpi=100)
