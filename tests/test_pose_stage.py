@@ -111,3 +111,37 @@ def test_freeze_depth_needs_the_pose_stage():
     with pytest.raises(ValueError, match="freeze_depth"):
         SuperDepthModule(depth_net=TrueDisparity({}), stereo_loss=StereoLoss(),
                          optimizer=functools.partial(torch.optim.Adam, lr=1e-4), freeze_depth=True)
+
+
+class SmoothDisparity(nn.Module):
+    """A stand-in depth net: a smooth disparity ramp (fraction of width) the size of the image."""
+
+    enabled = False  # FlipAugmentation reads it
+
+    def forward(self, image: torch.Tensor) -> list[torch.Tensor]:
+        rows = torch.linspace(0.01, 0.08, image.shape[-2], dtype=image.dtype).view(1, 1, -1, 1)
+        return [rows.expand(image.shape[0], 1, image.shape[-2], image.shape[-1])]
+
+
+def test_pose_branch_runs_in_float32_under_a_bfloat16_autocast():
+    # bfloat16 rounds PoseNet's metric translations and the photometric residuals to 8 significant bits: under a
+    # bf16-mixed trainer the pose net and Eq. 8 must compute exactly what they compute in float32.
+    torch.manual_seed(0)
+    module = SuperDepthModule(depth_net=SmoothDisparity(), stereo_loss=StereoLoss(),
+                              optimizer=functools.partial(torch.optim.Adam, lr=1e-4), pose_net=PoseNet(num_context=2),
+                              multiview_loss=MultiViewLoss(alpha=0.05), stage="pose", freeze_depth=True)
+    image = torch.rand(2, 3, 64, 128)
+    batch = {"image": image, "stereo": torch.rand_like(image), "context": torch.rand(2, 2, 3, 64, 128),
+             "K": torch.tensor([[60.0, 0, 64], [0, 60, 32], [0, 0, 1]]).expand(2, 3, 3), "baseline": torch.full((2,), 0.5)}
+    disparity = module(image)[0]
+    reference, _ = module._pose_loss(batch, disparity)
+    reference.backward()
+    reference_grads = [p.grad.clone() for p in module.pose_net.parameters()]
+    module.zero_grad()
+    with torch.autocast(device_type="cpu", dtype=torch.bfloat16):
+        loss, _ = module._pose_loss(batch, disparity)
+    assert loss.dtype == torch.float32
+    loss.backward()
+    torch.testing.assert_close(loss, reference, rtol=1e-6, atol=0)
+    for grad, reference_grad in zip((p.grad for p in module.pose_net.parameters()), reference_grads):
+        torch.testing.assert_close(grad, reference_grad, rtol=1e-5, atol=1e-9)

@@ -188,16 +188,20 @@ class SuperDepthModule(pl.LightningModule):
     def _pose_loss(self, batch: Mapping[str, Any], disparity: torch.Tensor) -> tuple[torch.Tensor, dict]:
         image, context, K = batch["image"], batch["context"], batch["K"]
         height, width = image.shape[-2:]
-        # Depth for the float32 warp is made in float32: under bfloat16 autocast the division would round
-        # the depth to 8 significant bits (steps of 0.4-0.8 %) before the warp ever sees it.
+        # The whole pose branch runs in float32, also under a bfloat16-mixed trainer (where only the depth net
+        # keeps bfloat16): the depth for the warp, which bfloat16 would round to 8 significant bits (steps of
+        # 0.4-0.8 %), and PoseNet with the multi-view loss, whose metric translations and photometric
+        # residuals bfloat16 rounds likewise. PoseNet is small: float32 costs about 0.08 s of a 0.35 s pose-only
+        # step at 256x96, batch 8, on the 2-core CPU, where the frozen depth net in float32 would cost 0.4 s
+        # more (docs/odometry.md).
         with autocast_disabled(image.device):
             disparity = disparity.float()
             if disparity.shape[-2:] != (height, width):
                 disparity = F.interpolate(disparity, size=(height, width), mode="bilinear", align_corners=False)
             depth = disparity_to_depth(disparity, K[:, 0, 0].float(), batch["baseline"].float(), width)
-        # PoseNet stacks the frames along channels itself, so the memory format of its inputs does not matter.
-        poses = self.pose_net(image, context)
-        return self.multiview_loss(image, context, depth, poses.transforms, K)
+            # PoseNet stacks the frames along channels itself, so the memory format of its inputs does not matter.
+            poses = self.pose_net(image.float(), context.float())
+            return self.multiview_loss(image.float(), context.float(), depth, poses.transforms, K.float())
 
     def _handle_nonfinite(self, terms: Mapping[str, torch.Tensor]) -> None:
         listing = ", ".join(f"{k}={float(v):.4g}" for k, v in sorted(terms.items()))
