@@ -1,9 +1,16 @@
 # `python -m superdepth.predict checkpoint=PATH input=IMAGES_OR_VIDEOS` (console script superdepth-predict).
+defaults:
+  - override hydra/job_logging: stdout
+  - _self_
+
 checkpoint: ???
 # An image or video file, a folder of images and videos, or a glob pattern (quote it: input='photos/*.jpg').
 # Videos (.mp4 .avi .mov .mkv .webm, or any file FFmpeg opens when named explicitly) are decoded frame by frame;
 # frame i of clip.mp4 is written as <output_dir>/clip/clip_<i:06d>_disp.png (and _depth.npy, .ply).
 input: ???
+# Outputs keep the inputs' paths relative to the folder (or the glob's base) that input= names, without the suffix:
+# input='shots/*/frame.png' writes <output_dir>/a/frame_disp.png and b/frame_disp.png. Two inputs that would share
+# an output name (frame.png and frame.jpg side by side) are refused before anything is done.
 output_dir: predictions
 batch_size: 4
 # null: cuda when available, else cpu.
@@ -27,9 +34,18 @@ video_out: false
 post_process: false
 progress_bar: true
 
+# Hydra creates its run dir and opens its job log file (<run dir>/<job name>.log) before predict's code runs, so
+# with run.dir=${output_dir} an invalid configuration still left an output folder and a predict.log behind, and an
+# output_dir that is a file failed inside Hydra with a traceback. Hydra therefore gets the current folder (which
+# exists) and logs to the console only; predict checks the configuration, then creates output_dir and writes
+# <output_dir>/predict.log itself, in the same format.
 hydra:
   run:
-    dir: ${output_dir}
+    dir: .
   output_subdir: null
   job:
     chdir: false
+  job_logging:
+    formatters:
+      simple:
+        format: '[%(asctime)s][%(name)s][%(levelname)s] - %(message)s'

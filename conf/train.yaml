@@ -14,6 +14,9 @@ experiment_name: default
 seed: 42
 # Resume this run: null | last (checkpoints/last.ckpt of hydra.run.dir) | a path to a .ckpt
 ckpt_path: null
+# A new run into a hydra.run.dir that holds a run (metrics.json, checkpoints) is refused; true removes that run's
+# metrics.json, checkpoints/ and tensorboard/ first. (ckpt_path=last resumes it instead.)
+overwrite: false
 # Start a new stage from another run's weights (FA fine-tune, pose stage); the optimiser starts fresh.
 init_from: null
 # Also write checkpoints/last.ckpt every N optimiser steps (null: at every validation; a crash always writes it).

@@ -79,3 +79,30 @@ def train_pose_one_step(root: Path, odometry_frames: int = 6) -> Path:
         f"data.world.odometry_frames={odometry_frames}",
         *ONE_STEP,
     ])
+
+
+def code_payload(marker: Path) -> dict:
+    """A config node that, if Hydra instantiated it, would create ``marker`` (a copy of this file)."""
+    return {"_target_": "shutil.copyfile", "_args_": [__file__, str(marker)]}
+
+
+# Where a payload can hide in a checkpoint's stored config, and the key path the refusal must name.
+PAYLOAD_PLACES = {
+    "nested": ("model.stereo_loss.alpha", lambda cfg, node: cfg["model"]["stereo_loss"].__setitem__("alpha", node)),
+    "in a list": ("model.metrics.extra[1]", lambda cfg, node: cfg["model"].setdefault("metrics", {}).__setitem__("extra", [1, node])),
+    "via _args_": ("model._args_[0]", lambda cfg, node: cfg["model"].__setitem__("_args_", [node])),
+    "via _partial_": ("model.optimizer.lr", lambda cfg, node: cfg["model"]["optimizer"].__setitem__("lr", {**node, "_partial_": True})),
+    "in the data config": ("data.root", lambda cfg, node: cfg["data"].__setitem__("root", node)),
+}
+
+
+def write_config_payload_checkpoint(real: Path, path: Path, place: str) -> tuple[Path, str]:
+    """A copy of the real checkpoint ``real`` whose stored run config carries a code payload at ``place`` (a key
+    of PAYLOAD_PLACES); returns (the marker file the payload would create, the key path to be named)."""
+    marker = path.with_name(path.stem + "_payload_ran")
+    key_path, put = PAYLOAD_PLACES[place]
+    checkpoint = torch.load(real, map_location="cpu", weights_only=True)
+    put(checkpoint["superdepth"]["config"], code_payload(marker))
+    torch.save(checkpoint, path)
+    return marker, key_path + "._target_"
+

@@ -22,6 +22,7 @@ from torch import nn
 from superdepth.checkpoint import CheckpointError
 from superdepth.config import CONF_DIR
 from superdepth.data.kitti.odometry import OdometrySequence, read_poses
+from superdepth.errors import ConfigError
 from superdepth.evaluate_odometry import (
     constant_velocity_trajectory,
     evaluate_odometry,
@@ -352,7 +353,7 @@ def test_a_missing_predictions_file_is_named(tree, tmp_path):
     predictions = tmp_path / "pred"
     predictions.mkdir()
     shutil.copy(tree / "poses" / "00.txt", predictions / "00.txt")
-    with pytest.raises(FileNotFoundError, match=r"pred/01\.txt"):
+    with pytest.raises(ConfigError, match=r"pred/01\.txt"):
         evaluate_odometry(_eval_cfg(tree, tmp_path / "out", f"predictions={predictions}"))
 
 

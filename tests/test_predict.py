@@ -33,9 +33,31 @@ def photos(tmp_path_factory) -> Path:
     return folder
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess:
+def _cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "superdepth.predict", *args], capture_output=True, text=True,
-                          timeout=300)
+                          timeout=300, cwd=cwd)
+
+
+def _one_error_line(result: subprocess.CompletedProcess) -> str:
+    """The single line a user error prints: exit status 2, no traceback."""
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("superdepth-predict: error: "), result.stderr
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def same_stems(tmp_path_factory) -> Path:
+    """``pair/a/frame.png`` and ``pair/b/frame.png`` (different pictures), and ``side/frame.png`` next to
+    ``side/frame.jpg``."""
+    root = tmp_path_factory.mktemp("same_stems")
+    for folder, value in (("pair/a", 30), ("pair/b", 220), ("side", 120)):
+        (root / folder).mkdir(parents=True)
+        rgb = np.full((32, 48, 3), value, dtype=np.uint8)
+        rgb[:, :24] //= 2
+        Image.fromarray(rgb).save(root / folder / "frame.png")
+    Image.fromarray(np.zeros((32, 48, 3), dtype=np.uint8)).save(root / "side" / "frame.jpg")
+    return root
 
 
 def test_checkpoint_records_the_training_calibration(checkpoint):
@@ -74,17 +96,72 @@ def test_given_calibration_scales_depth_and_glob_input(checkpoint, photos, tmp_p
     assert not (tmp_path / "a" / "astronaut_disp.png").exists()  # the glob took only the .jpg
 
 
-def test_missing_input_is_named(checkpoint, tmp_path):
-    result = _cli(f"checkpoint={checkpoint}", f"input={tmp_path}/nothing_here", f"output_dir={tmp_path}")
-    assert result.returncode != 0 and "nothing_here" in result.stderr
+def test_same_stem_in_two_folders_gives_two_outputs(checkpoint, same_stems, tmp_path):
+    out = tmp_path / "out"
+    result = _predict(checkpoint, f"input={same_stems}/pair/*/frame.png", f"output_dir={out}")
+    assert result["failed"] == {}
+    # The paths below the glob's base are kept, so neither overwrites the other and the count is what exists.
+    written = sorted(Path(p).relative_to(out).as_posix() for p in result["written"])
+    assert written == ["a/frame_depth.npy", "a/frame_disp.png", "b/frame_depth.npy", "b/frame_disp.png"]
+    on_disk = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file() and p.name != "predict.log")
+    assert on_disk == written
+    assert not np.array_equal(np.load(out / "a" / "frame_depth.npy"), np.load(out / "b" / "frame_depth.npy"))
+
+
+def test_output_names_keep_the_paths_below_the_folder_or_glob_base(same_stems, tmp_path):
+    from superdepth.errors import ConfigError
+    from superdepth.predict import collect_inputs, output_prefixes
+
+    def names(spec: str) -> list[str]:
+        prefixes = output_prefixes(spec, collect_inputs(spec), tmp_path)
+        return sorted(p.relative_to(tmp_path).as_posix() for p in prefixes.values())
+
+    assert names(f"{same_stems}/pair/*/frame.png") == ["a/frame", "b/frame"]
+    assert names(f"{same_stems}/pair/a/../*/frame.png") == ["a/frame", "b/frame"]  # the base is pair/a/.. = pair
+    assert names(f"{same_stems}/pair/a/frame.png") == ["frame"]
+    assert names(f"{same_stems}/pair/b") == ["frame"]
+    with pytest.raises(ConfigError, match="frame.jpg and .*frame.png"):
+        names(f"{same_stems}/side/frame.*")
+
+
+def test_same_stem_side_by_side_is_refused_before_anything_is_written(checkpoint, same_stems, tmp_path):
+    out = tmp_path / "out"
+    line = _one_error_line(_cli(f"checkpoint={checkpoint}", f"input={same_stems / 'side'}", f"output_dir={out}",
+                                cwd=tmp_path))
+    assert "input=" in line
+    assert str(same_stems / "side" / "frame.png") in line and str(same_stems / "side" / "frame.jpg") in line
+    assert not out.exists() and not (tmp_path / "predict.log").exists()
+
+
+@pytest.mark.parametrize(("overrides", "key"), [
+    pytest.param(["checkpoint={tmp}/nope.ckpt"], "checkpoint=", id="missing-checkpoint"),
+    pytest.param(["checkpoint=null"], "checkpoint=", id="no-checkpoint"),
+    pytest.param(["input={tmp}/nothing_here"], "input={tmp}/nothing_here", id="missing-input"),
+    pytest.param(["input={tmp}/*.gif"], "input={tmp}/*.gif", id="pattern-matches-nothing"),
+    pytest.param(["output_dir={tmp}/a_file"], "output_dir={tmp}/a_file", id="output-dir-is-a-file"),
+    pytest.param(["every_n_frames=0"], "every_n_frames=0", id="every-n-frames-zero"),
+    pytest.param(["max_frames=-3"], "max_frames=-3", id="max-frames-negative"),
+    pytest.param(["disp_range=[0.3,0.1]"], "disp_range=", id="disp-range-reversed"),
+])
+def test_user_errors_are_one_line_and_create_nothing(checkpoint, same_stems, tmp_path, overrides, key):
+    (tmp_path / "a_file").write_text("not a folder")
+    out = tmp_path / "out"
+    args = {"checkpoint": f"checkpoint={checkpoint}", "input": f"input={same_stems / 'pair' / 'a'}",
+            "output_dir": f"output_dir={out}"}
+    for override in overrides:
+        args[override.split("=")[0]] = override.format(tmp=tmp_path)
+    line = _one_error_line(_cli(*args.values(), "progress_bar=false", cwd=tmp_path))
+    assert key.format(tmp=tmp_path) in line
+    assert not out.exists() and not (tmp_path / "predict.log").exists()
 
 
 def test_predict_refuses_a_tampered_checkpoint_without_running_it(photos, tmp_path):
     evil = tmp_path / "evil.ckpt"
     marker = write_tampered_checkpoint(evil)
-    result = _cli(f"checkpoint={evil}", f"input={photos}", f"output_dir={tmp_path / 'out'}")
-    assert result.returncode != 0 and "refused" in result.stderr
+    result = _cli(f"checkpoint={evil}", f"input={photos}", f"output_dir={tmp_path / 'out'}", cwd=tmp_path)
+    assert "refused" in _one_error_line(result)
     assert not marker.exists()
+    assert not (tmp_path / "out").exists()  # the checkpoint is loaded before the output folder is made
 
 
 # --- video input -------------------------------------------------------------------------------------------

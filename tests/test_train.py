@@ -213,7 +213,9 @@ def test_resume_from_last_continues_at_the_saved_step_with_identical_state(cache
 
 
 def test_resume_without_a_checkpoint_names_the_missing_file(cache, tmp_path):
-    with pytest.raises(FileNotFoundError, match=r"ckpt_path=last: no .*last.ckpt"):
+    from superdepth.checkpoint import CheckpointError
+
+    with pytest.raises(CheckpointError, match=r"ckpt_path=last: no .*last.ckpt"):
         _run(cache, tmp_path / "empty", "ckpt_path=last")
 
 
@@ -280,6 +282,44 @@ def test_resolution_not_multiple_of_32_is_refused_before_any_data_is_read(tmp_pa
     with pytest.raises(ValueError, match=r"100x50 is not a multiple of 32.*nearest valid size is 96x64"):
         run(cfg, run_dir=tmp_path / "run")
     assert not (tmp_path / "world").exists()
+
+
+@pytest.mark.parametrize(
+    ("override", "named"),
+    [
+        ("model.optimizer.lr=-1", "model.optimizer.lr=-1: must be a positive, finite number"),
+        ("model.optimizer.lr=nan", "model.optimizer.lr=nan: must be a positive, finite number"),
+        ("seed=abc", "seed='abc': must be an integer"),
+        ("data.batch_size=0", "data.batch_size=0: must be a positive integer"),
+        ("trainer.max_steps=2.5", "trainer.max_steps=2.5: must be -1 or a positive integer"),
+        ("checkpoint_every_n_steps=0", "checkpoint_every_n_steps=0: must be null or a positive integer"),
+    ],
+)
+def test_bad_config_values_are_refused_naming_the_key_before_any_data_is_read(tmp_path, override, named):
+    from superdepth.errors import ConfigError
+    from superdepth.train import run
+
+    with pytest.raises(ConfigError) as refused:
+        run(compose_train(tiny_overrides(tmp_path, override)), run_dir=tmp_path / "run")
+    assert str(refused.value) == named
+    assert not (tmp_path / "world").exists() and not (tmp_path / "run").exists()
+
+
+def test_a_run_dir_that_is_a_file_is_refused(tmp_path):
+    from superdepth.errors import ConfigError
+    from superdepth.train import run
+
+    (tmp_path / "run").write_text("not a folder")
+    with pytest.raises(ConfigError, match=r"hydra.run.dir=.*run: is a file, not a folder"):
+        run(compose_train(tiny_overrides(tmp_path)), run_dir=tmp_path / "run")
+
+
+def test_user_errors_are_one_line_on_the_command_line(cache, tmp_path):
+    result = _cli(cache, "model.optimizer.lr=-1", f"hydra.run.dir={tmp_path / 'run'}")
+    assert result.returncode == 2, result.stderr[-3000:]
+    assert "Traceback" not in result.stderr
+    errors = [line for line in result.stderr.splitlines() if "error" in line.lower()]
+    assert errors == ["superdepth-train: error: model.optimizer.lr=-1: must be a positive, finite number"]
 
 
 def test_mirror_flips_are_refused_where_the_stereo_loss_trains(tmp_path):

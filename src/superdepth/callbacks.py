@@ -19,13 +19,20 @@ class LastCheckpoint(pl.Callback):
     - ``max_epochs`` reached: saved in ``on_train_end``, at the end of the last epoch.
     - an exception or Ctrl-C: saved in ``on_exception``; the interrupted batch is redone on resume.
 
-    - after every validation during fitting, so a hard kill loses at most what came since.
+    - after every validation during fitting, and every ``every_n_train_steps`` optimiser steps where set, so a
+      hard kill loses at most what came since.
+
+    It is the only writer of ``last.ckpt`` (one write per step at most); the writes go through the trainer's
+    checkpoint IO (``superdepth.checkpoint_io.AtomicCheckpointIO`` in ``superdepth.train``).
 
     Unlike Lightning's ``OnExceptionCheckpoint``, it does not make a later ``fit()`` resume implicitly.
     """
 
-    def __init__(self, dirpath: str | Path) -> None:
+    def __init__(self, dirpath: str | Path, every_n_train_steps: int | None = None) -> None:
+        if every_n_train_steps is not None and (isinstance(every_n_train_steps, bool) or int(every_n_train_steps) < 1):
+            raise ValueError(f"every_n_train_steps must be None or >= 1, got {every_n_train_steps!r}")
         self.path = Path(dirpath) / "last.ckpt"
+        self.every_n_train_steps = int(every_n_train_steps) if every_n_train_steps is not None else None
         self._saved_at_step: int | None = None
 
     def _save(self, trainer: pl.Trainer) -> None:
@@ -34,7 +41,8 @@ class LastCheckpoint(pl.Callback):
             self._saved_at_step = trainer.global_step
 
     def on_train_batch_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule, *args: Any) -> None:
-        if 0 < trainer.max_steps <= trainer.global_step:
+        every = self.every_n_train_steps
+        if 0 < trainer.max_steps <= trainer.global_step or (every and trainer.global_step % every == 0):
             self._save(trainer)
 
     def on_validation_end(self, trainer: pl.Trainer, pl_module: pl.LightningModule) -> None:

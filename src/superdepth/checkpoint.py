@@ -3,22 +3,30 @@
 Every checkpoint written by ``superdepth.train`` carries, next to Lightning's own entries, a
 ``"superdepth"`` entry with the resolved run configuration as plain containers. ``load_checkpoint``
 reads with ``torch.load(..., weights_only=True)``, which refuses any pickle that would construct
-arbitrary objects (and so could run code); ``load_module`` rebuilds the model from the saved config and
-loads the weights strictly.
+arbitrary objects (and so could run code). The saved config is data too: ``saved_config`` refuses any
+``_target_`` outside superdepth's allowlist (``superdepth.trusted_targets``) and any interpolation before
+anything is built, and every reader of a checkpoint (``load_module``: predict, evaluate, export;
+``initialise_from_checkpoint``: ``init_from=``; ``check_resume_checkpoint``: ``ckpt_path=``) goes through it.
+``load_module`` then rebuilds the model from the saved config and loads the weights strictly.
 """
 
 from __future__ import annotations
 
 import pickle
+import re
 from pathlib import Path
 from typing import Any
 
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from superdepth.errors import SuperDepthError
+from superdepth.trusted_targets import check_trusted_config
+
 __all__ = [
     "CONFIG_KEY",
     "CheckpointError",
+    "CorruptCheckpointError",
     "attach_config",
     "initialise_from_checkpoint",
     "load_checkpoint",
@@ -30,8 +38,12 @@ __all__ = [
 CONFIG_KEY = "superdepth"
 
 
-class CheckpointError(RuntimeError):
+class CheckpointError(SuperDepthError, RuntimeError):
     """A checkpoint file is missing, unsafe, or not a superdepth checkpoint."""
+
+
+class CorruptCheckpointError(CheckpointError):
+    """A checkpoint file cannot be read as one: truncated, damaged, or not a checkpoint at all."""
 
 
 def attach_config(module: Any, cfg: DictConfig) -> None:
@@ -47,24 +59,34 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     try:
         checkpoint = torch.load(path, map_location=map_location, weights_only=True)
     except pickle.UnpicklingError as err:
+        # torch reports a forbidden object as "Unsupported global: GLOBAL module.name"; other unpickling errors
+        # (e.g. "invalid load key") are damaged files. Its advice to load with weights_only=False is left out.
+        named = re.search(r"GLOBAL (\S+)", str(err))
+        if named is None:
+            detail = next((line.strip() for line in str(err).splitlines() if "Unsupported" in line), "unpickling failed")
+            raise CorruptCheckpointError(f"checkpoint {path}: unreadable, truncated or not a checkpoint ({detail})") from None
         raise CheckpointError(
-            f"checkpoint {path}: refused. It contains objects that are not plain tensors and containers, so "
-            f"loading it could run code; superdepth only loads data checkpoints. ({str(err).splitlines()[0]})"
+            f"checkpoint {path}: refused. It contains objects that are not plain tensors and containers (it names "
+            f"{named.group(1)}), so loading it could run code; superdepth only loads data checkpoints"
         ) from None
-    except (RuntimeError, EOFError, OSError) as err:
-        raise CheckpointError(f"checkpoint {path}: unreadable ({err})") from err
+    except (RuntimeError, EOFError, OSError, ValueError) as err:
+        first_line = str(err).splitlines()[0].split(". ")[0] if str(err) else type(err).__name__
+        raise CorruptCheckpointError(f"checkpoint {path}: unreadable, truncated or not a checkpoint ({first_line})") from None
     if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
-        raise CheckpointError(f"checkpoint {path}: not a Lightning checkpoint (no 'state_dict' entry)")
+        raise CorruptCheckpointError(f"checkpoint {path}: not a Lightning checkpoint (no 'state_dict' entry)")
     return checkpoint
 
 
 def saved_config(checkpoint: dict[str, Any], path: str | Path = "<checkpoint>") -> DictConfig:
-    """The run configuration stored in a superdepth checkpoint."""
+    """The run configuration stored in a superdepth checkpoint, checked to be data before it is returned:
+    every ``_target_`` in it must be trusted (``superdepth.trusted_targets``), else ``CheckpointError`` naming
+    the key path; nothing in it is imported or called here."""
     entry = checkpoint.get(CONFIG_KEY)
-    if not isinstance(entry, dict) or "config" not in entry:
+    if not isinstance(entry, dict) or not isinstance(entry.get("config"), dict):
         raise CheckpointError(
             f"checkpoint {path}: no '{CONFIG_KEY}' entry with the run config; it was not written by superdepth.train"
         )
+    check_trusted_config(entry["config"], f"checkpoint {path}", error=CheckpointError)
     return OmegaConf.create(entry["config"])
 
 
@@ -104,6 +126,8 @@ def initialise_from_checkpoint(module: torch.nn.Module, path: str | Path, requir
     Returns the names of the loaded entries.
     """
     checkpoint = load_checkpoint(path)
+    # Only the weights are used, but a checkpoint that carries code in its config is refused all the same.
+    saved_config(checkpoint, path)
     saved = checkpoint["state_dict"]
     own = module.state_dict()
     required = [k for k in own if k.startswith(required_prefix)]

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
+
+from superdepth.errors import ConfigError
 
 __all__ = [
     "CONF_DIR",
@@ -56,15 +59,35 @@ def check_resolution(width: Any, height: Any, where: str = "resolution") -> tupl
     try:
         w, h = int(width), int(height)
     except (TypeError, ValueError) as err:
-        raise ValueError(f"{where}: width and height must be integers, got {width!r} x {height!r}") from err
+        raise ConfigError(f"{where}: width and height must be integers, got {width!r} x {height!r}") from err
     bad = [name for name, v in (("width", w), ("height", h)) if v <= 0 or v % MULTIPLE]
     if bad:
         nearest = tuple(max(MULTIPLE, MULTIPLE * round(v / MULTIPLE)) for v in (w, h))
-        raise ValueError(
+        raise ConfigError(
             f"{where}: {w}x{h} is not a multiple of {MULTIPLE} in {' and '.join(bad)}; "
             f"the nearest valid size is {nearest[0]}x{nearest[1]}"
         )
     return w, h
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_positive_int(value: Any) -> bool:
+    return _is_int(value) and value > 0
+
+
+def _is_positive_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
+
+
+def _check_value(cfg: DictConfig, key: str, is_valid: Any, expected: str) -> None:
+    """``ConfigError`` naming ``key`` unless its value (absent keys are not checked) passes ``is_valid``."""
+    missing = object()
+    value = OmegaConf.select(cfg, key, default=missing)
+    if value is not missing and not is_valid(value):
+        raise ConfigError(f"{key}={value!r}: must be {expected}")
 
 
 def check_train_config(cfg: DictConfig) -> None:
@@ -72,11 +95,19 @@ def check_train_config(cfg: DictConfig) -> None:
     check_resolution(cfg.resolution.width, cfg.resolution.height)
     missing = [k for k in ("model", "data", "trainer") if k not in cfg or cfg[k] is None]
     if missing:
-        raise ValueError(f"config: missing top-level key(s) {missing}; compose conf/train.yaml")
+        raise ConfigError(f"config: missing top-level key(s) {missing}; compose conf/train.yaml")
+    _check_value(cfg, "seed", _is_int, "an integer")
+    _check_value(cfg, "model.optimizer.lr", _is_positive_number, "a positive, finite number")
+    _check_value(cfg, "data.batch_size", _is_positive_int, "a positive integer")
+    _check_value(cfg, "trainer.max_steps", lambda v: _is_int(v) and (v == -1 or v > 0), "-1 or a positive integer")
+    _check_value(cfg, "checkpoint_every_n_steps", lambda v: v is None or _is_positive_int(v), "null or a positive integer")
+    _check_value(cfg, "overwrite", lambda v: v is None or isinstance(v, bool), "true or false")
+    _check_value(cfg, "ckpt_path", lambda v: v is None or isinstance(v, str), "null, last or a path")
+    _check_value(cfg, "init_from", lambda v: v is None or isinstance(v, str), "null or a path")
     flip_mode = OmegaConf.select(cfg, "data.augment.flip_mode", default="swap")
     frozen = cfg.model.get("stage") == "pose" and bool(cfg.model.get("freeze_depth"))
     if flip_mode == "mirror" and not frozen:
-        raise ValueError(
+        raise ConfigError(
             "data.augment.flip_mode=mirror leaves the stereo partner on the target's left, which the stereo loss "
             "cannot use: it is only for the pose stage with model.freeze_depth=true; use flip_mode=swap"
         )

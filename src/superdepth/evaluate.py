@@ -34,6 +34,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from superdepth.config import CONF_DIR, quiet_known_warnings
+from superdepth.errors import ConfigError, report_user_errors
 from superdepth.report import METRIC_KEYS
 
 __all__ = ["evaluate_depth", "main"]
@@ -47,7 +48,7 @@ def _data_config(cfg: DictConfig, run_cfg: DictConfig | None) -> DictConfig:
     elif run_cfg is not None:
         data = OmegaConf.create(OmegaConf.to_container(run_cfg.data, resolve=True))
     else:
-        raise ValueError("evaluate: give checkpoint=PATH (its data config is used) or a data=<group> choice")
+        raise ConfigError("evaluate: give checkpoint=PATH (its data config is used) or a data=<group> choice")
     if run_cfg is not None:
         data.height, data.width = int(run_cfg.resolution.height), int(run_cfg.resolution.width)
     data.eval_batch_size = int(cfg.batch_size)
@@ -64,7 +65,7 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
     from superdepth.metrics.depth import DepthMetrics
 
     if (cfg.checkpoint is None) == (cfg.predictions is None):
-        raise ValueError("evaluate: give exactly one of checkpoint=PATH and predictions=PATH.npz")
+        raise ConfigError("evaluate: give exactly one of checkpoint=PATH and predictions=PATH.npz")
     device = resolve_device(cfg.get("device"))
     module, run_cfg = (load_module(cfg.checkpoint, map_location=device) if cfg.checkpoint is not None else (None, None))
     datamodule = hydra.utils.instantiate(_data_config(cfg, run_cfg))
@@ -85,7 +86,7 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
     else:
         predictions_path = Path(cfg.predictions)
         if not predictions_path.is_file():
-            raise FileNotFoundError(f"predictions={predictions_path}: no such file")
+            raise ConfigError(f"predictions={predictions_path}: no such file")
         with np.load(predictions_path, allow_pickle=False) as predictions:
             for batch in track(loader, description="evaluating", disable=not cfg.progress_bar):
                 for i, index in enumerate(batch["index"].tolist()):
@@ -113,6 +114,7 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
 
 
 @hydra.main(config_path=str(CONF_DIR), config_name="eval", version_base="1.3")
+@report_user_errors("superdepth-eval")
 def _hydra_main(cfg: DictConfig) -> None:
     quiet_known_warnings()
     if cfg.task == "odometry":

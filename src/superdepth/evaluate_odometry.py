@@ -32,6 +32,8 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 
+from superdepth.errors import ConfigError, DataError
+
 __all__ = [
     "constant_velocity_baseline",
     "constant_velocity_motion",
@@ -161,7 +163,7 @@ def sequence_roles(
     test = [_sequence_name(s) for s in (test_sequences or [])]
     chosen = [_sequence_name(s) for s in sequences] if sequences is not None else train + test
     if not chosen:
-        raise ValueError("sequences: none given and the data config has no train_sequences / test_sequences")
+        raise ConfigError("sequences: none given and the data config has no train_sequences / test_sequences")
     roles: dict[str, str] = {}
     for name in chosen:
         roles[name] = "test" if name in test else "train" if name in train else "other"
@@ -215,7 +217,7 @@ def constant_velocity_note(result: Mapping[str, Any]) -> str:
 def _sequence_name(sequence: str | int) -> str:
     text = str(sequence)
     if not text.isdigit():
-        raise ValueError(f"an odometry sequence is a number such as '09', got {sequence!r}")
+        raise ConfigError(f"an odometry sequence is a number such as '09', got {sequence!r}")
     return f"{int(text):02d}"
 
 
@@ -247,7 +249,7 @@ def _odometry_data_config(cfg: DictConfig, run_cfg: DictConfig | None) -> DictCo
 
     data = _data_config(cfg, run_cfg)
     if data.get("layout") != "odometry":
-        raise ValueError(
+        raise ConfigError(
             f"task=odometry needs data in the KITTI odometry layout (data.layout=odometry), got "
             f"layout={data.get('layout')!r}: add data=kitti_odometry (data.root=...) or data=synthetic_odometry"
         )
@@ -268,7 +270,7 @@ def _warn_other_world(data: DictConfig, run_cfg: DictConfig | None) -> None:
 
 def _pose_stage_module(module: Any, path: str) -> Any:
     if getattr(module, "pose_net", None) is None or getattr(module, "stage", None) != "pose":
-        raise ValueError(
+        raise ConfigError(
             f"checkpoint={path} is a {getattr(module, 'stage', 'unknown')!r}-stage checkpoint without a trained pose "
             f"net; task=odometry needs a pose-stage checkpoint (train with experiment=paper_pose)"
         )
@@ -324,10 +326,10 @@ def _read_prediction_file(folder: Path, name: str, num_frames: int) -> np.ndarra
 
     path = folder / f"{name}.txt"
     if not path.is_file():
-        raise FileNotFoundError(f"predictions={folder}: no poses file {path} for sequence {name}")
+        raise ConfigError(f"predictions={folder}: no poses file {path} for sequence {name}")
     poses = read_poses(path)
     if len(poses) != num_frames:
-        raise ValueError(f"{path}: {len(poses)} poses, but sequence {name} has {num_frames} ground-truth poses")
+        raise DataError(f"{path}: {len(poses)} poses, but sequence {name} has {num_frames} ground-truth poses")
     return poses
 
 
@@ -490,18 +492,18 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
     import hydra
 
     from superdepth.checkpoint import load_module, resolve_device
-    from superdepth.data.kitti.odometry import OdometrySequence, read_poses
+    from superdepth.data.kitti.odometry import OdometrySequence
     from superdepth.metrics.odometry import relative_to_first
 
     if (cfg.checkpoint is None) == (cfg.predictions is None):
-        raise ValueError("evaluate: give exactly one of checkpoint=PATH and predictions=FOLDER (of XX.txt poses)")
+        raise ConfigError("evaluate: give exactly one of checkpoint=PATH and predictions=FOLDER (of XX.txt poses)")
     device = resolve_device(cfg.get("device"))
     module, run_cfg = (load_module(cfg.checkpoint, map_location=device) if cfg.checkpoint is not None else (None, None))
     if module is not None:
         _pose_stage_module(module, str(cfg.checkpoint))
     predictions = Path(cfg.predictions).expanduser() if cfg.predictions is not None else None
     if predictions is not None and not predictions.is_dir():
-        raise FileNotFoundError(f"predictions={predictions}: no such folder (task=odometry reads FOLDER/XX.txt)")
+        raise ConfigError(f"predictions={predictions}: no such folder (task=odometry reads FOLDER/XX.txt)")
     data = _odometry_data_config(cfg, run_cfg)
     datamodule = hydra.utils.instantiate(data)
     datamodule.prepare_data()  # renders the synthetic world on first use
@@ -518,8 +520,9 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
     for name, role in roles.items():
         sequence = OdometrySequence(datamodule.root, name)
         if not sequence.has_poses:
-            raise FileNotFoundError(f"sequence {name}: no ground-truth poses file {sequence.layout.poses_path(name)}")
-        gt = relative_to_first(read_poses(sequence.layout.poses_path(name)))
+            raise DataError(f"sequence {name}: no ground-truth poses file {sequence.layout.poses_path(name)}")
+        # cam0_poses checks the file against the sequence: one finite pose per image, no more, no fewer.
+        gt = relative_to_first(sequence.layout.cam0_poses(name))
         if module is not None:
             pred = predict_trajectory(
                 module.pose_net, sequence, run_cfg.data.context_offsets, datamodule.height, datamodule.width,

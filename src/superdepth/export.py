@@ -28,6 +28,7 @@ from omegaconf import DictConfig
 from torch import nn
 
 from superdepth.config import CONF_DIR, check_resolution, quiet_known_warnings
+from superdepth.errors import report_user_errors
 
 __all__ = ["FinestDisparity", "export", "main"]
 
@@ -127,6 +128,7 @@ def _export_variants(cfg: DictConfig, module: Any, example: torch.Tensor, probes
 
 
 @hydra.main(config_path=str(CONF_DIR), config_name="export", version_base="1.3")
+@report_user_errors("superdepth-export")
 def _hydra_main(cfg: DictConfig) -> None:
     quiet_known_warnings()
     report = export(cfg)

@@ -1,8 +1,11 @@
 """Run a trained model on your own images and videos: ``python -m superdepth.predict checkpoint=PATH input=...``.
 
 Console script ``superdepth-predict``; configuration ``conf/predict.yaml``. ``input`` is an image or video file,
-a folder (its images and videos, sorted), or a glob pattern (``'photos/*.jpg'``). For each image ``<name>`` it
-writes into ``output_dir``:
+a folder (its images and videos, sorted), or a glob pattern (``'photos/*.jpg'``). Each input's outputs keep its
+path relative to the folder the input names (a folder itself, a file's folder, a glob's base) with the suffix
+dropped, ``<name>``: ``input='shots/*/frame.png'`` writes ``a/frame_disp.png`` and ``b/frame_disp.png``. Two
+inputs that would share a ``<name>`` (``frame.png`` and ``frame.jpg`` side by side) are refused up front. For
+each image ``<name>`` it writes into ``output_dir``:
 
 - ``<name>_disp.png``: the disparity, colour-mapped (magma; per-image range, or ``disp_range=[lo,hi]`` as a
   fraction of width for comparable colours), at the input image's size;
@@ -24,13 +27,21 @@ several inputs share a batch), on the GPU when available (``device=``). An unrea
 path and skipped; the others are still written, and the exit status is non-zero if any input failed. A video
 that stops decoding part-way (a corrupt packet, or fewer frames than its container announces: a truncated file)
 keeps the frames already written and is reported with the frame it stopped at. Checkpoints are read as data only.
+
+The configuration, the checkpoint and the inputs are checked before anything is created: a missing or unsafe
+checkpoint, an input that names nothing, an ``output_dir`` that is a file, a bad value print one line
+``superdepth-predict: error: <key>=...`` and exit with status 2 (:mod:`superdepth.errors`). The log goes to the
+console and, once ``output_dir`` exists, to ``<output_dir>/predict.log``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import logging
 import math
+import os
+import re
 import sys
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -43,10 +54,11 @@ import hydra
 import numpy as np
 import torch
 import torch.nn.functional as F
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from PIL import Image
 
 from superdepth.config import CONF_DIR, quiet_known_warnings
+from superdepth.errors import ConfigError, DataError, SuperDepthError, report_user_errors
 
 __all__ = [
     "DisparityVideoWriter",
@@ -54,6 +66,7 @@ __all__ = [
     "VideoReader",
     "collect_inputs",
     "main",
+    "output_prefixes",
     "predict",
     "write_ply",
 ]
@@ -67,18 +80,81 @@ VIDEO_SUFFIXES = {".mp4", ".avi", ".mov", ".mkv", ".webm"}
 _AV_ERRORS = (av.error.FFmpegError, OSError)
 
 
+# The format of Hydra's default job log, kept for predict.log (which predict writes itself, see conf/predict.yaml).
+LOG_FORMAT = "[%(asctime)s][%(name)s][%(levelname)s] - %(message)s"
+LOG_FILE = "predict.log"
+
+_GLOB_MAGIC = re.compile(r"[*?[]")
+
+
 def collect_inputs(spec: str) -> list[Path]:
-    """The image and video files that ``spec`` (a file, a folder, or a glob pattern) names, sorted."""
+    """The image and video files that ``spec`` (a file, a folder, or a glob pattern) names, sorted.
+
+    Raises :class:`ConfigError` naming ``input=`` when it names nothing to predict.
+    """
     path = Path(spec).expanduser()
     if path.is_dir():
-        files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES | VIDEO_SUFFIXES)
-    elif path.is_file():
-        files = [path]
-    else:
-        files = sorted(Path(p) for p in glob.glob(str(path)) if Path(p).is_file())
+        files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES | VIDEO_SUFFIXES and p.is_file())
+        if not files:
+            suffixes = " ".join(sorted(IMAGE_SUFFIXES | VIDEO_SUFFIXES))
+            raise ConfigError(f"input={spec}: the folder holds no image or video file ({suffixes})")
+        return files
+    if path.is_file():
+        return [path]
+    if not _GLOB_MAGIC.search(str(path)):
+        raise ConfigError(f"input={spec}: no such file or folder")
+    files, seen = [], set()
+    for match in sorted(glob.glob(str(path))):
+        key = os.path.abspath(match)  # 'a/*/../x.png' matches one file under several names
+        if Path(match).is_file() and key not in seen:
+            seen.add(key)
+            files.append(Path(match))
     if not files:
-        raise FileNotFoundError(f"input={spec}: no image or video file, folder with images or videos, or glob match")
+        raise ConfigError(f"input={spec}: the pattern matches no file")
     return files
+
+
+def _input_root(spec: str, files: list[Path]) -> Path:
+    """The folder the outputs' relative paths start from: a folder input itself, a file's folder, or a glob's
+    base (its leading components without wildcards; the files' common folder if a '..' leads out of it)."""
+    path = Path(spec).expanduser()
+    if path.is_dir():
+        return path
+    if path.is_file():
+        return path.parent
+    static = []
+    for part in path.parts[:-1]:
+        if _GLOB_MAGIC.search(part):
+            break
+        static.append(part)
+    base = os.path.abspath(Path(*static)) if static else os.path.abspath(".")
+    absolute = [os.path.abspath(f) for f in files]
+    if all(os.path.commonpath([base, f]) == base for f in absolute):
+        return Path(base)
+    return Path(os.path.commonpath([os.path.dirname(f) for f in absolute]))
+
+
+def output_prefixes(spec: str, files: list[Path], output_dir: Path) -> dict[Path, Path]:
+    """Where each input's outputs go: ``output_dir / <its folder relative to the input root> / <its stem>``.
+
+    The outputs are ``<prefix>_disp.png``, ``_depth.npy``, ``.ply`` (a video: ``<prefix>/<stem>_<i:06d>_...``
+    and ``<prefix>_disp.mp4``), so two inputs with one prefix would overwrite each other's (``frame.png`` and
+    ``frame.jpg`` side by side): that is refused with a :class:`ConfigError` naming both, before anything is done.
+    """
+    root = os.path.abspath(_input_root(spec, files))
+    prefixes: dict[Path, Path] = {}
+    first_with: dict[str, Path] = {}
+    for file in files:
+        relative = Path(os.path.relpath(os.path.abspath(file), root))
+        prefix = relative.parent / relative.stem
+        key = os.path.normcase(str(prefix))
+        if key in first_with:
+            raise ConfigError(
+                f"input={spec}: {first_with[key]} and {file} would both be written as {output_dir / prefix}_* "
+                "(outputs are named after the input without its suffix); rename one, or predict them separately")
+        first_with[key] = file
+        prefixes[file] = output_dir / prefix
+    return prefixes
 
 
 def write_ply(path: Path, depth: np.ndarray, colours: np.ndarray, focal_px: float) -> None:
@@ -105,17 +181,81 @@ def write_ply(path: Path, depth: np.ndarray, colours: np.ndarray, focal_px: floa
         f.write(vertices.tobytes())
 
 
+def _is_count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def _check_frame_selection(every_n_frames: Any, max_frames: Any) -> None:
-    def is_count(value: Any) -> bool:
-        return isinstance(value, int) and not isinstance(value, bool) and value >= 1
-
-    if not is_count(every_n_frames):
-        raise ValueError(f"every_n_frames must be an integer >= 1, got {every_n_frames!r}")
-    if max_frames is not None and not is_count(max_frames):
-        raise ValueError(f"max_frames must be null or an integer >= 1, got {max_frames!r}")
+    """:class:`ConfigError` (a ``ValueError``) naming the key unless both are valid."""
+    if not _is_count(every_n_frames):
+        raise ConfigError(f"every_n_frames={every_n_frames}: must be an integer >= 1")
+    if max_frames is not None and not _is_count(max_frames):
+        raise ConfigError(f"max_frames={max_frames}: must be null or an integer >= 1")
 
 
-class VideoDecodeError(OSError):
+def _check_output_dir(value: Any) -> Path:
+    """``output_dir`` as a path, if it is a folder or can be created as one; creates nothing."""
+    path = Path(str(value)).expanduser()
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"output_dir={value}: exists and is not a folder")
+    ancestor = path
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ConfigError(f"output_dir={value}: cannot be created, {ancestor} is not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise ConfigError(f"output_dir={value}: cannot be created or written, {ancestor} is not writable")
+    return path
+
+
+def _check_config(cfg: DictConfig) -> dict[Path, Path]:
+    """Refuse an invalid configuration with a :class:`ConfigError` naming the key, before any model is loaded
+    or any file written; returns each input file's output prefix (:func:`output_prefixes`)."""
+    for key, example in (("checkpoint", "checkpoint=runs/quick/<date_time>/checkpoints/last.ckpt"),
+                         ("input", "input=photos/, input=frame.png or input='drive/*.jpg'")):
+        if OmegaConf.is_missing(cfg, key) or cfg.get(key) in (None, ""):
+            raise ConfigError(f"{key}= is required, e.g. {example}")
+    checkpoint = Path(str(cfg.checkpoint)).expanduser()
+    if not checkpoint.exists():
+        raise ConfigError(f"checkpoint={cfg.checkpoint}: no such file")
+    if not checkpoint.is_file():
+        raise ConfigError(f"checkpoint={cfg.checkpoint}: not a file (a run's checkpoints/last.ckpt, for example)")
+    _check_frame_selection(cfg.every_n_frames, cfg.max_frames)
+    if not _is_count(cfg.batch_size):
+        raise ConfigError(f"batch_size={cfg.batch_size}: must be an integer >= 1")
+    for key in ("focal_px", "baseline_m"):
+        value = cfg.get(key)
+        if value is not None and not (_is_number(value) and value > 0):
+            raise ConfigError(f"{key}={value}: must be null or a number > 0")
+    disp_range = cfg.get("disp_range")
+    if disp_range is not None and not (
+        OmegaConf.is_list(disp_range) and len(disp_range) == 2 and all(_is_number(v) for v in disp_range)
+        and disp_range[0] < disp_range[1]
+    ):
+        shown = OmegaConf.to_container(disp_range) if OmegaConf.is_list(disp_range) else disp_range
+        raise ConfigError(f"disp_range={shown}: must be null or [lo, hi] with lo < hi (fractions of the width)")
+    from matplotlib import colormaps
+
+    if cfg.colormap not in colormaps:
+        raise ConfigError(f"colormap={cfg.colormap}: unknown; matplotlib knows e.g. magma, viridis, plasma, inferno")
+    if cfg.device is not None:
+        try:
+            device = torch.device(str(cfg.device))
+        except (RuntimeError, ValueError):
+            raise ConfigError(f"device={cfg.device}: not a device (cpu, cuda, cuda:1; null: cuda if any)") from None
+        cuda_count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if device.type == "cuda" and (device.index or 0) >= cuda_count:
+            raise ConfigError(f"device={cfg.device}: no such CUDA device here ({cuda_count} available)")
+    output_dir = _check_output_dir(cfg.output_dir)
+    spec = str(cfg.input)
+    return output_prefixes(spec, collect_inputs(spec), output_dir)
+
+
+class VideoDecodeError(SuperDepthError, OSError):
     """A video could not be opened or stopped decoding; ``frame_index`` is the first frame not decoded."""
 
     def __init__(self, message: str, frame_index: int) -> None:
@@ -220,11 +360,13 @@ class DisparityVideoWriter:
 class _Frame:
     """One picture to predict: ``rgb`` (H, W, 3) uint8, written as ``<stem>_disp.png`` (and depth, PLY).
 
-    ``source`` is the image or video file; ``video_rate`` the frame rate of the written frame sequence
-    (frames per second), ``None`` for an image or a video whose rate is unknown.
+    ``source`` is the image or video file and ``prefix`` its output prefix (:func:`output_prefixes`; ``stem``
+    for an image); ``video_rate`` the frame rate of the written frame sequence (frames per second), ``None`` for
+    an image or a video whose rate is unknown.
     """
 
     source: Path
+    prefix: Path
     stem: Path
     rgb: np.ndarray
     is_video_frame: bool
@@ -247,7 +389,7 @@ def _open_input(path: Path, every_n_frames: int, max_frames: int | None) -> np.n
             raise OSError(f"unreadable video ({error})") from error
     try:
         return np.array(read_rgb_image(path), dtype=np.uint8)  # a writable copy: torch.from_numpy warns otherwise
-    except OSError as image_error:  # read_rgb_image raises OSError, naming the file, for anything undecodable
+    except (OSError, DataError) as image_error:  # read_rgb_image names the file for anything it cannot decode
         if suffix in IMAGE_SUFFIXES:
             raise OSError(f"unreadable image ({image_error})") from image_error
         try:
@@ -256,18 +398,17 @@ def _open_input(path: Path, every_n_frames: int, max_frames: int | None) -> np.n
             raise OSError(f"unreadable: neither an image ({image_error}) nor a video ({video_error})") from None
 
 
-def _video_frames(reader: VideoReader, output_dir: Path, failed: dict[str, str], progress: Any) -> Iterator[_Frame]:
-    """The frames of an open video, written into ``output_dir/<video stem>/``; closes the reader."""
+def _video_frames(reader: VideoReader, prefix: Path, failed: dict[str, str], progress: Any) -> Iterator[_Frame]:
+    """The frames of an open video, written into the folder ``prefix`` as ``<stem>_<i:06d>``; closes the reader."""
     path = reader.path
-    folder = output_dir / path.stem
-    folder.mkdir(parents=True, exist_ok=True)
+    prefix.mkdir(parents=True, exist_ok=True)
     rate = reader.frame_rate / reader.every_n_frames if reader.frame_rate else None
     task = progress.add_task(f"{path.name} frames", total=reader.frame_count)
     kept = 0
     try:
         with reader:
             for index, rgb in reader:
-                yield _Frame(path, folder / f"{path.stem}_{index:06d}", rgb, True, rate)
+                yield _Frame(path, prefix, prefix / f"{prefix.name}_{index:06d}", rgb, True, rate)
                 kept += 1
                 progress.advance(task)
     except VideoDecodeError as error:
@@ -278,11 +419,11 @@ def _video_frames(reader: VideoReader, output_dir: Path, failed: dict[str, str],
         progress.remove_task(task)
 
 
-def _frames(files: list[Path], output_dir: Path, every_n_frames: int, max_frames: int | None,
+def _frames(prefixes: dict[Path, Path], every_n_frames: int, max_frames: int | None,
             failed: dict[str, str], progress: Any) -> Iterator[_Frame]:
     """Every picture to predict, images and video frames in input order; failures go into ``failed``."""
-    inputs_task = progress.add_task("inputs", total=len(files))
-    for path in files:
+    inputs_task = progress.add_task("inputs", total=len(prefixes))
+    for path, prefix in prefixes.items():
         try:
             opened = _open_input(path, every_n_frames, max_frames)
         except OSError as error:
@@ -290,9 +431,9 @@ def _frames(files: list[Path], output_dir: Path, every_n_frames: int, max_frames
             log.error("%s: skipped, %s", path, error)
         else:
             if isinstance(opened, VideoReader):
-                yield from _video_frames(opened, output_dir, failed, progress)
+                yield from _video_frames(opened, prefix, failed, progress)
             else:
-                yield _Frame(path, output_dir / path.stem, opened, False)
+                yield _Frame(path, prefix, prefix, opened, False)
         progress.advance(inputs_task)
 
 
@@ -310,8 +451,7 @@ def _batched(frames: Iterable[_Frame], batch_size: int) -> Iterator[list[_Frame]
 class _VideoOutputs:
     """The ``<video>_disp.mp4`` being written; a video's frames arrive consecutively, so one is open at a time."""
 
-    def __init__(self, output_dir: Path) -> None:
-        self._output_dir = output_dir
+    def __init__(self) -> None:
         self._source: Path | None = None
         self._writer: DisparityVideoWriter | None = None
         self.written: list[str] = []
@@ -320,7 +460,7 @@ class _VideoOutputs:
         if frame.source != self._source:
             self.close()
             self._source = frame.source
-            path = self._output_dir / f"{frame.source.stem}_disp.mp4"
+            path = frame.prefix.with_name(f"{frame.prefix.name}_disp.mp4")
             # 25 fps when the container records no rate: the commonest default, and any rate plays.
             rate = frame.video_rate or Fraction(25)
             self._writer = DisparityVideoWriter(path, rate, colours.shape[1], colours.shape[0])
@@ -333,15 +473,35 @@ class _VideoOutputs:
         self._source, self._writer = None, None
 
 
+@contextlib.contextmanager
+def _log_file(path: Path) -> Iterator[None]:
+    """Copy the log records into ``path`` (appending) while the block runs, in Hydra's job-log format."""
+    handler = logging.FileHandler(path)
+    handler.setFormatter(logging.Formatter(LOG_FORMAT))
+    root = logging.getLogger()
+    root.addHandler(handler)
+    try:
+        yield
+    finally:
+        root.removeHandler(handler)
+        handler.close()
+
+
 def predict(cfg: DictConfig) -> dict[str, Any]:
-    """Predict every input; returns ``{"written": [...], "failed": {path: reason}}``."""
+    """Predict every input; returns ``{"written": [...], "failed": {path: reason}}``.
+
+    The configuration, the inputs and their output names are checked first, then the checkpoint is loaded, and
+    only then is ``output_dir`` created (with the log ``predict.log``): an invalid configuration raises a
+    :class:`~superdepth.errors.SuperDepthError` and creates nothing. ``written`` lists every file written, each
+    once: no two inputs share an output name (:func:`output_prefixes`).
+    """
     from rich.progress import Progress
 
     from superdepth import viz
     from superdepth.checkpoint import load_module, resolve_device
 
+    prefixes = _check_config(cfg)
     every_n_frames, max_frames = cfg.every_n_frames, cfg.max_frames
-    _check_frame_selection(every_n_frames, max_frames)  # before the model loads, not at the first video
     device = resolve_device(cfg.device)
     module, run_cfg = load_module(cfg.checkpoint, map_location=device)
     module.eval_post_process = bool(cfg.post_process)
@@ -351,16 +511,18 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
         calibration[1] = float(cfg.baseline_m)
     focal_given = cfg.focal_px is not None
     vmin, vmax = (None, None) if cfg.disp_range is None else (float(cfg.disp_range[0]), float(cfg.disp_range[1]))
-    files = collect_inputs(str(cfg.input))
-    output_dir = Path(cfg.output_dir)
-    output_dir.mkdir(parents=True, exist_ok=True)
+    output_dir = _check_output_dir(cfg.output_dir)
+    try:
+        output_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ConfigError(f"output_dir={cfg.output_dir}: cannot create it ({error})") from error
     written: list[str] = []
     failed: dict[str, str] = {}
     predicted = 0
-    videos = _VideoOutputs(output_dir)
-    with Progress(disable=not cfg.progress_bar) as progress:
+    videos = _VideoOutputs()
+    with _log_file(output_dir / LOG_FILE), Progress(disable=not cfg.progress_bar) as progress:
         try:
-            frames = _frames(files, output_dir, every_n_frames, max_frames, failed, progress)
+            frames = _frames(prefixes, every_n_frames, max_frames, failed, progress)
             for batch in _batched(frames, int(cfg.batch_size)):
                 tensors = [
                     F.interpolate(torch.from_numpy(frame.rgb).permute(2, 0, 1).float().div(255.0)[None],
@@ -374,6 +536,7 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
                     disp_full = F.interpolate(disp[None], size=(h, w), mode="bilinear",
                                               align_corners=False)[0, 0].numpy()
                     colours = viz.colorize(disp_full, cmap=cfg.colormap, vmin=vmin, vmax=vmax)
+                    frame.stem.parent.mkdir(parents=True, exist_ok=True)  # a glob's subfolders: a/frame, b/frame
                     Image.fromarray(colours).save(f"{frame.stem}_disp.png")
                     written.append(f"{frame.stem}_disp.png")
                     if frame.is_video_frame and cfg.video_out:
@@ -389,13 +552,14 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
                 predicted += len(batch)
         finally:
             videos.close()
-    written.extend(videos.written)
-    if predicted and not any(p.endswith("_depth.npy") for p in written):
-        log.warning("no depth written: the checkpoint has no training calibration; give focal_px= and baseline_m=")
+        written.extend(videos.written)
+        if predicted and not any(p.endswith("_depth.npy") for p in written):
+            log.warning("no depth written: the checkpoint has no training calibration; give focal_px= and baseline_m=")
     return {"written": written, "failed": failed}
 
 
 @hydra.main(config_path=str(CONF_DIR), config_name="predict", version_base="1.3")
+@report_user_errors("superdepth-predict")  # inside hydra.main: its SystemExit(2) passes through Hydra
 def _hydra_main(cfg: DictConfig) -> None:
     quiet_known_warnings()
     result = predict(cfg)
@@ -408,7 +572,8 @@ def _hydra_main(cfg: DictConfig) -> None:
 
 
 def main() -> None:
-    """Console script ``superdepth-predict``; exit status 1 when an input could not be read."""
+    """Console script ``superdepth-predict``; exit status 1 when an input could not be read, 2 (one line on
+    stderr, nothing created) for an invalid configuration, a missing or unusable checkpoint or input."""
     _hydra_main()
 
 

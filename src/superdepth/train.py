@@ -16,8 +16,10 @@ and scheduler state, and the position in the epoch's data order.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
+import signal
 import sys
 import time
 import warnings
@@ -27,7 +29,11 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
+from superdepth.checkpoint import CheckpointError, CorruptCheckpointError, load_checkpoint, saved_config
+from superdepth.checkpoint_io import choose_resume_checkpoint, remove_stale_partials
 from superdepth.config import CONF_DIR, check_train_config, config_summary, quiet_known_warnings
+from superdepth.errors import ConfigError, report_user_errors
+from superdepth.run_folder import check_fresh_run_folder, hold_run_folder, is_global_rank_zero
 
 __all__ = ["main", "run"]
 
@@ -40,14 +46,7 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
     ``run_dir`` defaults to the Hydra run dir; pass it when calling with a config composed outside
     ``@hydra.main`` (tests, notebooks).
     """
-    import lightning.pytorch as pl
     from hydra.core.hydra_config import HydraConfig
-    from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint, RichProgressBar
-    from lightning.pytorch.loggers import TensorBoardLogger
-
-    from superdepth.callbacks import LastCheckpoint
-    from superdepth.checkpoint import attach_config, initialise_from_checkpoint
-    from superdepth.report import constant_depth_baseline, print_run_summary
 
     quiet_known_warnings()
     check_train_config(cfg)
@@ -56,9 +55,36 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
             raise ValueError("run(cfg) outside a Hydra app needs run_dir=, the folder to write the run into")
         run_dir = HydraConfig.get().runtime.output_dir
     run_dir = Path(run_dir)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise ConfigError(f"hydra.run.dir={run_dir}: is a file, not a folder")
     run_dir.mkdir(parents=True, exist_ok=True)
+    with contextlib.ExitStack() as stack:
+        if is_global_rank_zero():
+            # The other DDP ranks are started by this one (or beside it by SLURM) and write under its lock.
+            stack.enter_context(hold_run_folder(run_dir))
+            remove_stale_partials(run_dir / "checkpoints")
+            if cfg.get("ckpt_path") in (None, ""):
+                check_fresh_run_folder(run_dir, overwrite=bool(cfg.get("overwrite")))
+        return _fit_and_test(cfg, run_dir)
+
+
+def _fit_and_test(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    import lightning.pytorch as pl
+    from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint, RichProgressBar
+    from lightning.pytorch.loggers import TensorBoardLogger
+    from lightning.pytorch.utilities.exceptions import SIGTERMException
+
+    from superdepth.callbacks import LastCheckpoint
+    from superdepth.checkpoint import attach_config, initialise_from_checkpoint
+    from superdepth.checkpoint_io import AtomicCheckpointIO
+    from superdepth.report import constant_depth_baseline, print_run_summary
+
     ckpt_dir = run_dir / "checkpoints"
     started = time.perf_counter()
+    # Before any data is read: a checkpoint to resume or start from must be whole and trusted.
+    resume_from = _resolve_ckpt_path(cfg.get("ckpt_path"), ckpt_dir)
+    if cfg.get("init_from"):
+        _checked_checkpoint_file("init_from", cfg.init_from)
 
     pl.seed_everything(int(cfg.seed), workers=True)
     datamodule = hydra.utils.instantiate(cfg.data)
@@ -81,17 +107,12 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
         auto_insert_metric_name=False,
     )
     # last.ckpt at every validation and at whatever state ends the run (max_steps mid-epoch, max_epochs, a
-    # crash, Ctrl-C). Not ModelCheckpoint(save_last=True): it also writes at the end of a max_steps stop,
-    # after the loops have counted the cut epoch as done, which would resume at the wrong data position.
-    callbacks = [checkpoint, LastCheckpoint(ckpt_dir)]
-    if cfg.get("checkpoint_every_n_steps"):
-        # Only last.ckpt, every N steps: what a hard kill (SIGKILL, out of memory) can cost is then N steps.
-        every = int(cfg.checkpoint_every_n_steps)
-        callbacks.append(
-            ModelCheckpoint(
-                dirpath=ckpt_dir, filename="last", every_n_train_steps=every, save_top_k=1, enable_version_counter=False
-            )
-        )
+    # crash, Ctrl-C, SIGTERM), and every checkpoint_every_n_steps steps where set: what a hard kill (SIGKILL,
+    # out of memory) can cost is then that many steps. Not ModelCheckpoint(save_last=True): it also writes at
+    # the end of a max_steps stop, after the loops have counted the cut epoch as done, which would resume at
+    # the wrong data position.
+    every = int(cfg.checkpoint_every_n_steps) if cfg.get("checkpoint_every_n_steps") else None
+    callbacks = [checkpoint, LastCheckpoint(ckpt_dir, every_n_train_steps=every)]
     callbacks.append(LearningRateMonitor(logging_interval="epoch"))
     if cfg.progress_bar:
         callbacks.append(RichProgressBar(leave=True))
@@ -102,14 +123,23 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
         logger=logger,
         default_root_dir=str(run_dir),
         enable_progress_bar=bool(cfg.progress_bar),
+        # Checkpoints written beside themselves and renamed into place: whole whatever kills the run.
+        plugins=[AtomicCheckpointIO()],
     )
 
-    resume_from = _resolve_ckpt_path(cfg.get("ckpt_path"), ckpt_dir)
     with warnings.catch_warnings():
         # Lightning warns that a mid-epoch resume is unreliable unless the DataLoader itself is stateful; the
         # DataModule restores the position in the epoch's order (superdepth.data.sampling), so it is exact.
         warnings.filterwarnings("ignore", message=r".*resuming from a checkpoint that ended before the epoch.*")
-        trainer.fit(module, datamodule=datamodule, ckpt_path=resume_from, weights_only=True)
+        try:
+            trainer.fit(module, datamodule=datamodule, ckpt_path=resume_from, weights_only=True)
+        except SIGTERMException:
+            # SIGTERM (what SLURM and most schedulers send before pre-emption): Lightning stops after the running
+            # batch and LastCheckpoint has written last.ckpt. Exit non-zero, as a killed process does, so that
+            # nothing downstream takes the run for finished (Lightning's own exception exits 0).
+            log.error("SIGTERM at step %d: stopped; %s holds the run, resume it with ckpt_path=last "
+                      "hydra.run.dir=%s", trainer.global_step, ckpt_dir / "last.ckpt", run_dir)
+            raise SystemExit(128 + signal.SIGTERM) from None
 
     best = checkpoint.best_model_path or None
     tested_ckpt = best if best and Path(best).is_file() else None
@@ -140,24 +170,57 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
     return result
 
 
+def _checkpoint_problem(path: Path) -> str | None:
+    """None for a whole checkpoint written by superdepth.train; why not, for a truncated or unreadable one.
+    A checkpoint that would run code (a pickle payload, an untrusted ``_target_``) raises CheckpointError."""
+    try:
+        checkpoint = load_checkpoint(path)
+    except CorruptCheckpointError as error:
+        return str(error).removeprefix(f"checkpoint {path}: ")
+    saved_config(checkpoint, path)
+    return None
+
+
 def _resolve_ckpt_path(value: Any, ckpt_dir: Path) -> str | None:
+    """The file ``ckpt_path=`` resumes from, checked to be whole and trusted before any data is read.
+
+    ``last``: ``checkpoints/last.ckpt`` of the run dir, or the checkpoint written before it
+    (``last-previous.ckpt``) where that one is missing or damaged, with a warning naming both.
+    """
     if value in (None, "", "null"):
         return None
     if str(value) == "last":
-        last = ckpt_dir / "last.ckpt"
-        if not last.is_file():
-            raise FileNotFoundError(
-                f"ckpt_path=last: no {last}. Pass the run dir of the run to resume as hydra.run.dir=DIR, "
-                "or give ckpt_path=PATH to a checkpoint file."
-            )
-        return str(last)
+        try:
+            path, note = choose_resume_checkpoint(ckpt_dir, _checkpoint_problem)
+        except FileNotFoundError:
+            raise CheckpointError(
+                f"ckpt_path=last: no {ckpt_dir / 'last.ckpt'}. Pass the run dir of the run to resume as "
+                "hydra.run.dir=DIR, or give ckpt_path=PATH to a checkpoint file."
+            ) from None
+        except ValueError as error:
+            raise CheckpointError(f"ckpt_path=last: no whole checkpoint to resume from ({error})") from None
+        if note:
+            log.warning("ckpt_path=last: %s", note)
+        return str(path)
+    return _checked_checkpoint_file("ckpt_path", value)
+
+
+def _checked_checkpoint_file(key: str, value: Any) -> str:
+    """The path of ``key=value``, a whole and trusted checkpoint file; else CheckpointError naming the key."""
     path = Path(str(value)).expanduser()
     if not path.is_file():
-        raise FileNotFoundError(f"ckpt_path={value}: no such checkpoint file")
+        raise CheckpointError(f"{key}={value}: no such checkpoint file")
+    try:
+        problem = _checkpoint_problem(path)
+    except CheckpointError as error:
+        raise CheckpointError(f"{key}={value}: {error}") from None
+    if problem:
+        raise CheckpointError(f"{key}={value}: {problem}")
     return str(path)
 
 
 @hydra.main(config_path=str(CONF_DIR), config_name="train", version_base="1.3")
+@report_user_errors("superdepth-train")
 def _hydra_main(cfg: DictConfig) -> float | None:
     result = run(cfg)
     # The return value is what Hydra's sweepers optimise: lower abs_rel is better.

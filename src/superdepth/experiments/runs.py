@@ -23,6 +23,8 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from superdepth.checkpoint_io import LAST_NAME, PREVIOUS_NAME
+
 __all__ = [
     "RUN_SPEC_FILE",
     "RunFailedError",
@@ -105,7 +107,8 @@ def train_or_reuse(
     if metrics_path.is_file():
         log.info("reusing the finished run %s", run_dir)
         return _read_json(metrics_path)
-    resume = (run_dir / "checkpoints" / "last.ckpt").is_file()
+    # last-previous.ckpt alone: a kill between the two renames of a checkpoint write (superdepth.checkpoint_io).
+    resume = any((run_dir / "checkpoints" / name).is_file() for name in (LAST_NAME, PREVIOUS_NAME))
     command = train_command(run_dir, overrides, resume=resume, runtime=runtime)
     if dry_run:
         print(shlex.join(command))

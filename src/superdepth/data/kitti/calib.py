@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from superdepth.errors import SuperDepthError
+
 __all__ = [
     "CalibrationError",
     "OdometryCalibration",
@@ -27,7 +29,7 @@ __all__ = [
 COLOUR_CAMERAS = (2, 3)
 
 
-class CalibrationError(ValueError):
+class CalibrationError(SuperDepthError, ValueError):
     """A calibration file is malformed or misses an entry; the message names the file (and line)."""
 
 
@@ -35,28 +37,44 @@ def read_calib_file(path: str | Path) -> dict[str, np.ndarray]:
     """Parse a KITTI ``key: numbers`` calibration file.
 
     Lines whose value is not numeric (``calib_time: 09-Jan-2012 13:57:47``) are skipped; blank lines too.
+    Numeric values must be finite: ``float()`` parses ``nan`` and ``inf``, which would otherwise reach the
+    intrinsics and fail much later (at validation) without naming this file.
 
     Returns:
         ``{key: float64 1-D array}`` in file order.
 
     Raises:
         FileNotFoundError: ``path`` does not exist.
-        CalibrationError: a line has no ``:`` separator (names the file and line).
+        CalibrationError: the file is not text (UTF-8), a line has no ``:`` separator, or an entry holds a
+            non-finite number (names the file, line and key).
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"calibration file not found: {path}")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise CalibrationError(
+            f"{path}: not a text calibration file (byte {error.start} is not UTF-8); expected 'key: values' lines"
+        ) from None
     entries: dict[str, np.ndarray] = {}
-    for line_number, line in enumerate(path.read_text().splitlines(), start=1):
+    for line_number, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
         key, separator, value = line.partition(":")
         if not separator:
             raise CalibrationError(f"{path}:{line_number}: expected 'key: values', got {line.strip()!r}")
         try:
-            entries[key.strip()] = np.array([float(token) for token in value.split()], dtype=np.float64)
+            values = np.array([float(token) for token in value.split()], dtype=np.float64)
         except ValueError:
             continue  # non-numeric entries such as calib_time carry nothing we use
+        if not np.isfinite(values).all():
+            bad = [token for token, number in zip(value.split(), values) if not np.isfinite(number)]
+            raise CalibrationError(
+                f"{path}:{line_number}: entry {key.strip()!r} holds non-finite value(s) {', '.join(bad)}; "
+                "calibration values must be finite numbers"
+            )
+        entries[key.strip()] = values
     return entries
 
 
@@ -67,6 +85,16 @@ def _matrix(entries: dict[str, np.ndarray], key: str, shape: tuple[int, int], pa
     if values.size != shape[0] * shape[1]:
         raise CalibrationError(f"{path}: entry {key!r} must have {shape[0] * shape[1]} numbers, got {values.size}")
     return values.reshape(shape)
+
+
+def _projection(entries: dict[str, np.ndarray], key: str, path: Path) -> np.ndarray:
+    """The ``3 x 4`` projection matrix ``key``; its focal lengths must be positive (else no valid ``K``)."""
+    P = _matrix(entries, key, (3, 4), path)
+    if not (P[0, 0] > 0 and P[1, 1] > 0):
+        raise CalibrationError(
+            f"{path}: entry {key!r} has focal lengths fx={P[0, 0]:g}, fy={P[1, 1]:g} px; both must be positive"
+        )
+    return P
 
 
 def _homogeneous(matrix_3x4: np.ndarray) -> np.ndarray:
@@ -143,7 +171,7 @@ def read_raw_calibration(date_dir: str | Path) -> RawCalibration:
     velo_path = date_dir / "calib_velo_to_cam.txt"
     cam = read_calib_file(cam_path)
     velo = read_calib_file(velo_path)
-    P_rect = {c: _matrix(cam, f"P_rect_0{c}", (3, 4), cam_path) for c in (0, 1, 2, 3) if f"P_rect_0{c}" in cam}
+    P_rect = {c: _projection(cam, f"P_rect_0{c}", cam_path) for c in (0, 1, 2, 3) if f"P_rect_0{c}" in cam}
     for c in COLOUR_CAMERAS:
         if c not in P_rect:
             raise CalibrationError(f"{cam_path}: missing entry 'P_rect_0{c}'")
@@ -151,6 +179,8 @@ def read_raw_calibration(date_dir: str | Path) -> RawCalibration:
     for c in sorted(set(P_rect) & {int(k[-1]) for k in cam if k.startswith("S_rect_0")} | set(COLOUR_CAMERAS)):
         size = _matrix(cam, f"S_rect_0{c}", (1, 2), cam_path)[0]
         image_size[c] = (int(round(size[0])), int(round(size[1])))
+        if min(image_size[c]) <= 0:
+            raise CalibrationError(f"{cam_path}: entry 'S_rect_0{c}' must be a positive width and height, got {size}")
     velo_to_cam = np.eye(4)
     velo_to_cam[:3, :3] = _matrix(velo, "R", (3, 3), velo_path)
     velo_to_cam[:3, 3] = _matrix(velo, "T", (3, 1), velo_path)[:, 0]
@@ -165,6 +195,9 @@ def read_raw_calibration(date_dir: str | Path) -> RawCalibration:
 @dataclass(frozen=True)
 class OdometryCalibration:
     """Calibration of one KITTI odometry sequence (``sequences/XX/calib.txt``).
+
+    ``calib.txt`` gives no image size (unlike the raw ``S_rect_0c``): the loaders take the size of the
+    sequence's first image as the size these matrices are valid at (``OdometryLayout.image_size``).
 
     Attributes:
         P: ``{camera: (3, 4)}`` rectified projection matrices ``P0`` .. ``P3``, pixels.
@@ -194,7 +227,7 @@ def read_odometry_calibration(path: str | Path) -> OdometryCalibration:
     """Read an odometry ``calib.txt`` (``P0:`` .. ``P3:`` and ``Tr:``, 12 numbers each)."""
     path = Path(path)
     entries = read_calib_file(path)
-    P = {c: _matrix(entries, f"P{c}", (3, 4), path) for c in range(4) if f"P{c}" in entries}
+    P = {c: _projection(entries, f"P{c}", path) for c in range(4) if f"P{c}" in entries}
     for c in COLOUR_CAMERAS:
         if c not in P:
             raise CalibrationError(f"{path}: missing entry 'P{c}'")

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from superdepth.data.kitti.raw import RawLayout
-from superdepth.data.kitti.splits import check_files_exist, read_split_file
+from superdepth.data.kitti.splits import check_files_exist, check_inside_root, read_split_file
 
 __all__ = ["count_gt_npz", "export_gt_depths", "main", "read_gt_npz", "read_gt_npz_item"]
 
@@ -89,6 +89,7 @@ def export_gt_depths(
         raise ValueError(f"output_format must be 'superdepth' or 'monodepth2', got {output_format!r}")
     layout = RawLayout(root, dense_gt_root=dense_gt_root)
     entries = read_split_file(split_file, layout="raw")
+    check_inside_root(entries, layout.root, lambda e: layout.folder_path(e.folder))
     check_files_exist(
         entries,
         lambda e: layout.calibration_files(e.folder) + layout.gt_files(e.folder, e.camera, e.frame, source),

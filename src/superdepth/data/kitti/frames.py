@@ -17,11 +17,12 @@ from typing import Protocol
 
 import numpy as np
 import torch
-from PIL import Image
+from PIL import Image, ImageOps
 from torch.utils.data import Dataset
 
-from superdepth.data.kitti.splits import MissingFilesError, SplitEntry, check_files_exist
+from superdepth.data.kitti.splits import MissingFilesError, SplitEntry, check_files_exist, check_inside_root
 from superdepth.data.transforms import flip_with_swap, mirror_sample, resize_image
+from superdepth.errors import DataError
 
 __all__ = ["DirectoryCache", "FrameLayout", "StereoFrameDataset", "read_rgb_image"]
 
@@ -31,18 +32,50 @@ IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg")
 EDGE_POLICIES = ("drop", "clamp")
 FLIP_MODES = ("swap", "mirror")
 README_HINT = "See the README section 'Using KITTI' for the expected layout."
+SIXTEEN_BIT_MODES = ("I;16", "I;16L", "I;16B", "I;16N")  # PIL's modes of a 16-bit grayscale PNG
+EXIF_ORIENTATION = 0x0112  # the EXIF tag
+
+
+def _sixteen_bit_to_rgb(values: np.ndarray, mode: str, path: Path) -> Image.Image:
+    """An 8-bit RGB image from the pixels of a 16-bit grayscale one (``I;16*``, or ``I`` as PIL opens some).
+
+    8-bit value = ``round(value / 257)``, so that 65535 -> 255 and an 8-bit image stored as 16 bit (``v * 257``)
+    comes back exactly; PIL's own ``convert("RGB")`` clips at 255 instead (a bright 16-bit image reads all white).
+    """
+    values = values.astype(np.int64)
+    if values.size and (values.min() < 0 or values.max() > 65535):
+        raise OSError(
+            f"cannot decode image {path}: mode {mode} values span {values.min()}..{values.max()}, outside 16 bit "
+            "(0..65535); expected an 8- or 16-bit PNG or a JPEG"
+        )
+    gray = ((values + 128) // 257).astype(np.uint8)  # = round(values / 257), exact in integers
+    return Image.fromarray(np.repeat(gray[:, :, None], 3, axis=2), mode="RGB")
 
 
 def read_rgb_image(path: str | Path) -> Image.Image:
-    """Decode an RGB image (PNG or JPEG); a corrupt or unreadable file raises ``OSError`` naming it."""
+    """Decode an RGB image (PNG or JPEG) as 8-bit RGB, upright.
+
+    The EXIF orientation tag is applied (a phone's JPEG is stored sideways and tagged), so the returned size is
+    the displayed one. Grayscale and palette images become RGB; 16-bit grayscale PNGs are scaled to 8 bit
+    (``round(value / 257)``); 16-bit colour PNGs PIL itself reduces to 8 bit. A corrupt or unreadable file, or
+    one of another pixel format (32-bit, float), raises ``OSError`` naming it.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"image not found: {path}")
     try:
         with Image.open(path) as image:
-            return image.convert("RGB")
+            if image.getexif().get(EXIF_ORIENTATION, 1) != 1:  # checked first: exif_transpose copies every image
+                image = ImageOps.exif_transpose(image)
+            mode = image.mode
+            if mode not in SIXTEEN_BIT_MODES + ("I", "F"):
+                return image.convert("RGB")
+            values = np.asarray(image)
     except Exception as error:  # PIL raises several types (OSError, SyntaxError, ValueError) for corrupt data
         raise OSError(f"cannot decode image {path}: {error}") from error
+    if mode == "F":
+        raise OSError(f"cannot decode image {path}: 32-bit float pixels; expected an 8- or 16-bit PNG or a JPEG")
+    return _sixteen_bit_to_rgb(values, mode, path)
 
 
 class DirectoryCache:
@@ -98,6 +131,11 @@ class FrameLayout(Protocol):
 
     def intrinsics(self, folder: str, camera: int) -> np.ndarray: ...
 
+    def image_size(self, folder: str, camera: int) -> tuple[tuple[int, int], str]:
+        """``(width, height)`` in pixels that ``intrinsics`` is valid at, and where that size comes from (for
+        messages)."""
+        ...
+
     def baseline(self, folder: str) -> float: ...
 
     def pose_files(self, folder: str, frame: int) -> list[Path]: ...
@@ -124,7 +162,9 @@ class StereoFrameDataset(Dataset):
     Args:
         layout: where the files are.
         entries: split entries (``read_split_file``).
-        height, width: training resolution, pixels; images are resized and intrinsics rescaled to it.
+        height, width: training resolution, pixels; images are resized and intrinsics rescaled to it. Every
+            image must have the size its calibration is valid at (``layout.image_size``), else ``DataError``:
+            K is scaled from that size, so an image of another size would get a wrong focal length.
         context_offsets: frame offsets of the temporal context, e.g. ``(-1, 1)``; ``()`` for none.
         context_stereo: also load the stereo partner of every context frame (forced on when flipping with
             context in ``"swap"`` mode, since that flip swaps the two cameras).
@@ -190,6 +230,7 @@ class StereoFrameDataset(Dataset):
         entries = list(entries)
         if not entries:
             raise ValueError("entries is empty: a dataset needs at least one split entry")
+        check_inside_root(entries, layout.root, lambda entry: layout.folder_path(entry.folder))
         self.samples, dropped = self._resolve_context(entries)
         if dropped:
             log.info(
@@ -257,7 +298,13 @@ class StereoFrameDataset(Dataset):
         return files
 
     def validate(self) -> None:
-        """Raise :class:`MissingFilesError` listing every missing file with its split-file line."""
+        """Check the files up front: every referenced file exists, and each folder's calibration (and poses) read.
+
+        Raises:
+            MissingFilesError: listing every missing file with its split-file line.
+            CalibrationError, DataError: a folder's calibration, image-size reference or poses file is malformed
+                (names the file). Read here rather than at the first batch, inside a loader worker.
+        """
         by_entry = {s.entry: s for s in self.samples}
         check_files_exist(
             by_entry,
@@ -266,6 +313,15 @@ class StereoFrameDataset(Dataset):
             hint=README_HINT,
             exists=self._cache.exists,
         )
+        first_of_folder = {}
+        for sample in self.samples:
+            first_of_folder.setdefault(sample.entry.folder, sample.entry)
+        for folder, entry in first_of_folder.items():
+            for camera in (entry.camera, 5 - entry.camera):
+                self.layout.intrinsics(folder, camera)
+                self.layout.image_size(folder, camera)
+            if self.with_poses:
+                self.layout.camera_to_world(folder, entry.camera, entry.frame)  # reads and checks the poses
 
     def _check_gt_npz(self, num_entries: int) -> None:
         from superdepth.data.kitti.export_gt import count_gt_npz  # late: export_gt imports raw, which imports this module
@@ -283,7 +339,17 @@ class StereoFrameDataset(Dataset):
         return len(self.samples)
 
     def _load_view(self, folder: str, camera: int, frame: int, K_raw: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-        return resize_image(read_rgb_image(self._image_path(folder, camera, frame)), K_raw, self.width, self.height)
+        path = self._image_path(folder, camera, frame)
+        image = read_rgb_image(path)
+        expected, source = self.layout.image_size(folder, camera)
+        if image.size != expected:
+            # A rectified calibration holds at its own image size only: scaling K from that size to the training
+            # size would give this image a wrong focal length (an 80x24 image in a 160x48 drive: twice the focal).
+            raise DataError(
+                f"{path}: image is {image.width}x{image.height} px, but {source} is {expected[0]}x{expected[1]} px; "
+                "every image of a drive must have its calibration's size"
+            )
+        return resize_image(image, K_raw, self.width, self.height)
 
     def _gt_depth(self, sample: _Sample) -> np.ndarray:
         entry = sample.entry

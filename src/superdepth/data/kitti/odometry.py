@@ -9,15 +9,23 @@ Layout (Geiger et al., CVPR 2012), ``root`` being the folder that holds ``sequen
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from superdepth.data.kitti.calib import OdometryCalibration, read_odometry_calibration
-from superdepth.data.kitti.frames import README_HINT, DirectoryCache, StereoFrameDataset
+from superdepth.data.kitti.frames import (
+    IMAGE_EXTENSIONS,
+    README_HINT,
+    DirectoryCache,
+    StereoFrameDataset,
+    read_rgb_image,
+)
 from superdepth.data.kitti.raw import require_root
 from superdepth.data.kitti.splits import SplitEntry, read_split_file
+from superdepth.errors import DataError
 
 __all__ = ["GROUND_TRUTH_SEQUENCES", "KittiOdometryDataset", "OdometryLayout", "OdometrySequence", "read_poses"]
 
@@ -25,7 +33,15 @@ GROUND_TRUTH_SEQUENCES = tuple(f"{i:02d}" for i in range(11))
 
 
 def read_poses(path: str | Path) -> np.ndarray:
-    """``(N, 4, 4)`` float64 poses of a KITTI ``poses/XX.txt`` (12 numbers per line); errors name file and line."""
+    """``(N, 4, 4)`` float64 poses of a KITTI ``poses/XX.txt`` (12 finite numbers per line, blank lines skipped).
+
+    This reads the file alone; ``OdometryLayout.cam0_poses`` also checks that a sequence's file has one pose per
+    image.
+
+    Raises:
+        FileNotFoundError: ``path`` does not exist.
+        DataError: a line without 12 numbers, a non-finite number (both name the file and line), or no pose.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"poses file not found: {path}")
@@ -36,15 +52,30 @@ def read_poses(path: str | Path) -> np.ndarray:
         try:
             values = np.array(line.split(), dtype=np.float64)
         except ValueError as error:
-            raise ValueError(f"{path}:{line_number}: {error}") from error
+            raise DataError(f"{path}:{line_number}: {error}") from None
         if values.size != 12:
-            raise ValueError(f"{path}:{line_number}: a pose has 12 numbers (3x4 row-major), got {values.size}")
+            raise DataError(f"{path}:{line_number}: a pose has 12 numbers (3x4 row-major), got {values.size}")
+        if not np.isfinite(values).all():
+            raise DataError(f"{path}:{line_number}: a pose must be finite, got {line.strip()!r}")
         pose = np.eye(4)
         pose[:3] = values.reshape(3, 4)
         poses.append(pose)
     if not poses:
-        raise ValueError(f"poses file {path} is empty")
+        raise DataError(f"poses file {path} is empty")
     return np.stack(poses)
+
+
+def _frame_images(directory: Path) -> dict[int, str]:
+    """``{frame: file name}`` of the images in ``directory`` (``{}`` if it does not exist)."""
+    try:
+        names = os.listdir(directory)
+    except (FileNotFoundError, NotADirectoryError):
+        return {}
+    return {
+        int(name.split(".")[0]): name
+        for name in names
+        if name.lower().endswith(IMAGE_EXTENSIONS) and name.split(".")[0].isdigit()
+    }
 
 
 def _sequence_name(sequence: str | int) -> str:
@@ -62,6 +93,7 @@ class OdometryLayout:
         # Plain dicts rather than functools caches, so that the layout pickles into spawned loader workers.
         self._calibrations: dict[str, OdometryCalibration] = {}
         self._poses: dict[str, np.ndarray] = {}
+        self._image_sizes: dict[str, tuple[tuple[int, int], str]] = {}
 
     def folder_path(self, folder: str) -> Path:
         return self.root / "sequences" / folder
@@ -83,6 +115,25 @@ class OdometryLayout:
     def intrinsics(self, folder: str, camera: int) -> np.ndarray:
         return self.calibration(folder).intrinsics(camera)
 
+    def image_size(self, folder: str, camera: int) -> tuple[tuple[int, int], str]:
+        """``(width, height)`` the sequence's ``calib.txt`` is taken to hold at, and where it comes from.
+
+        ``calib.txt`` gives no image size (the raw layout's ``S_rect_0c``), so the size of the sequence's first
+        left image (its lowest frame; the right camera's if there is no left one) stands for it: the rectified
+        pair shares one size, and every other image of either camera must match it. Cached per sequence.
+        """
+        if folder not in self._image_sizes:
+            for directory in (self.image_dir(folder, 2), self.image_dir(folder, 3)):
+                images = _frame_images(directory)
+                if images:
+                    first = directory / images[min(images)]
+                    source = f"the sequence's first image {first} (calib.txt gives no image size)"
+                    self._image_sizes[folder] = (read_rgb_image(first).size, source)
+                    break
+            else:
+                raise FileNotFoundError(f"odometry sequence {folder} has no images in {self.image_dir(folder, 2)}")
+        return self._image_sizes[folder]
+
     def baseline(self, folder: str) -> float:
         return self.calibration(folder).baseline
 
@@ -96,9 +147,25 @@ class OdometryLayout:
         return cache.exists(self.poses_path(folder))
 
     def cam0_poses(self, folder: str) -> np.ndarray:
-        """``(N, 4, 4)`` camera-0-to-world poses of a sequence, as in ``poses/XX.txt`` (cached)."""
+        """``(N, 4, 4)`` camera-0-to-world poses of a sequence, as in ``poses/XX.txt`` (cached).
+
+        Raises:
+            DataError: the file is malformed (:func:`read_poses`), or its pose count differs from the
+                sequence's left-image count (frame ``k`` takes line ``k``: a file longer or shorter than the
+                images belongs to another sequence or was cut; it would be scored against the wrong frames).
+        """
         if folder not in self._poses:
-            self._poses[folder] = read_poses(self.poses_path(folder))
+            path = self.poses_path(folder)
+            poses = read_poses(path)
+            image_dir = self.image_dir(folder, 2)
+            num_images = len(_frame_images(image_dir))
+            # Without an image folder there is nothing to pair the poses with (the loaders report the folder).
+            if image_dir.is_dir() and len(poses) != num_images:
+                raise DataError(
+                    f"{path}: {len(poses)} poses, but sequence {folder} has {num_images} images in {image_dir}; "
+                    "a poses file holds one line per image"
+                )
+            self._poses[folder] = poses
         return self._poses[folder]
 
     def camera_to_world(self, folder: str, camera: int, frame: int) -> np.ndarray:

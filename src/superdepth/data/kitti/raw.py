@@ -20,10 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from superdepth.data.kitti.calib import RawCalibration, read_calib_file, read_raw_calibration
+from superdepth.data.kitti.calib import RawCalibration, _matrix, read_calib_file, read_raw_calibration
 from superdepth.data.kitti.frames import README_HINT, DirectoryCache, StereoFrameDataset
 from superdepth.data.kitti.splits import read_split_file
 from superdepth.data.kitti.velodyne import read_depth_png, read_velodyne_points, velodyne_to_depth
+from superdepth.errors import DataError
 
 __all__ = ["KittiRawDataset", "RawLayout", "oxts_to_pose", "require_root"]
 
@@ -57,9 +58,16 @@ def oxts_to_pose(packet: np.ndarray, mercator_scale: float) -> np.ndarray:
 
 
 def _read_oxts(path: Path) -> np.ndarray:
-    values = np.array(path.read_text().split(), dtype=np.float64)
+    try:
+        values = np.array(path.read_text().split(), dtype=np.float64)
+    except ValueError as error:
+        raise DataError(f"{path}: an OXTS packet is a line of numbers: {error}") from None
     if values.size < 6:
-        raise ValueError(f"{path}: an OXTS packet has at least 6 numbers (lat lon alt roll pitch yaw), got {values.size}")
+        raise DataError(
+            f"{path}: an OXTS packet has at least 6 numbers (lat lon alt roll pitch yaw), got {values.size}"
+        )
+    if not np.isfinite(values[:6]).all():
+        raise DataError(f"{path}: lat lon alt roll pitch yaw must be finite, got {values[:6].tolist()}")
     return values
 
 
@@ -97,6 +105,10 @@ class RawLayout:
     def intrinsics(self, folder: str, camera: int) -> np.ndarray:
         return self.calibration(folder).intrinsics(camera)
 
+    def image_size(self, folder: str, camera: int) -> tuple[tuple[int, int], str]:
+        """``(width, height)`` of ``camera``'s rectified images from ``S_rect_0c`` of the date's calibration."""
+        return self.calibration(folder).image_size[camera], f"S_rect_0{camera} of {self.calibration_files(folder)[0]}"
+
     def baseline(self, folder: str) -> float:
         return self.calibration(folder).baseline
 
@@ -121,8 +133,8 @@ class RawLayout:
         path = self.root / date / "calib_imu_to_velo.txt"
         entries = read_calib_file(path)
         imu_to_velo = np.eye(4)
-        imu_to_velo[:3, :3] = entries["R"].reshape(3, 3)
-        imu_to_velo[:3, 3] = entries["T"]
+        imu_to_velo[:3, :3] = _matrix(entries, "R", (3, 3), path)
+        imu_to_velo[:3, 3] = _matrix(entries, "T", (3, 1), path)[:, 0]
         calib = self.calibration(date)
         R_rect = np.eye(4)
         R_rect[:3, :3] = calib.R_rect_00

@@ -4,16 +4,21 @@ The frame index may be zero-padded or not; the side defaults to ``l`` when a lin
 image-path lines of Godard et al. 2017 (``<date>/<drive>_sync/image_02/data/<frame>.jpg <right image>``, the
 original 22,600 / 888 / 697 Eigen files) are read too, as the sample of their first image.
 Validation checks every referenced file up front and reports all missing ones, with split-file line numbers,
-in one error.
+in one error. A split names folders inside the data root only: an absolute folder or a ``..`` is refused when the
+file is read, and any folder whose path leads outside the root when a dataset is built (symlinks inside the
+root are the root owner's and are followed).
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["MissingFilesError", "SplitEntry", "check_files_exist", "read_split_file"]
+from superdepth.errors import DataError, SuperDepthError
+
+__all__ = ["MissingFilesError", "SplitEntry", "check_files_exist", "check_inside_root", "read_split_file"]
 
 SIDE_TO_CAMERA = {"l": 2, "r": 3}
 
@@ -62,7 +67,8 @@ def read_split_file(path: str | Path, layout: str = "raw") -> list[SplitEntry]:
 
     Raises:
         FileNotFoundError: the file does not exist.
-        ValueError: a malformed line (names the file and line), or an empty split.
+        DataError: a malformed line, an absolute folder or one with ``..`` (names the file and line), or an
+            empty split.
     """
     if layout not in ("raw", "odometry"):
         raise ValueError(f"layout must be 'raw' or 'odometry', got {layout!r}")
@@ -79,23 +85,31 @@ def read_split_file(path: str | Path, layout: str = "raw") -> list[SplitEntry]:
             entries.append(_image_path_entry(fields[0], line_number, path))
             continue
         if len(fields) not in (2, 3):
-            raise ValueError(f"{where}: expected '<folder> <frame> [l|r]', got {line.strip()!r}")
+            raise DataError(f"{where}: expected '<folder> <frame> [l|r]', got {line.strip()!r}")
         folder, frame_text = fields[0], fields[1]
         side = fields[2] if len(fields) == 3 else "l"
         if side not in SIDE_TO_CAMERA:
-            raise ValueError(f"{where}: side must be 'l' or 'r', got {side!r}")
+            raise DataError(f"{where}: side must be 'l' or 'r', got {side!r}")
         if not frame_text.isdigit():
-            raise ValueError(f"{where}: frame index must be a non-negative integer, got {frame_text!r}")
+            raise DataError(f"{where}: frame index must be a non-negative integer, got {frame_text!r}")
         if layout == "odometry":
             if not folder.isdigit():
-                raise ValueError(f"{where}: odometry sequence must be a number such as '09', got {folder!r}")
+                raise DataError(f"{where}: odometry sequence must be a number such as '09', got {folder!r}")
             folder = f"{int(folder):02d}"
-        elif folder.count("/") != 1 or not folder.split("/")[1]:
-            raise ValueError(f"{where}: raw folder must look like '<date>/<date>_drive_NNNN_sync', got {folder!r}")
+        else:
+            _check_relative(folder, where)
+            if folder.count("/") != 1 or not folder.split("/")[1]:
+                raise DataError(f"{where}: raw folder must look like '<date>/<date>_drive_NNNN_sync', got {folder!r}")
         entries.append(SplitEntry(folder.rstrip("/"), int(frame_text), side, line_number, path))
     if not entries:
-        raise ValueError(f"split file {path} has no entries")
+        raise DataError(f"split file {path} has no entries")
     return entries
+
+
+def _check_relative(folder: str, where: str) -> None:
+    """A split's folder is relative to the data root and stays below it: no absolute path, no ``..``."""
+    if Path(folder).is_absolute() or ".." in Path(folder).parts:
+        raise DataError(f"{where}: folder {folder!r} must be relative to the data root, without '..' or a leading '/'")
 
 
 def _image_path_entry(image_path: str, line_number: int, split_file: Path) -> SplitEntry:
@@ -103,19 +117,53 @@ def _image_path_entry(image_path: str, line_number: int, split_file: Path) -> Sp
     folder, _, rest = image_path.partition("/image_0")
     camera_text, _, name = rest.partition("/data/")
     stem = name.rsplit(".", 1)[0]
+    _check_relative(folder, f"{split_file}:{line_number}")
     if camera_text not in ("2", "3") or not stem.isdigit() or folder.count("/") != 1:
-        raise ValueError(
+        raise DataError(
             f"{split_file}:{line_number}: expected '<date>/<drive>_sync/image_02/data/<frame>.<ext>', got {image_path!r}"
         )
     return SplitEntry(folder, int(stem), "l" if camera_text == "2" else "r", line_number, split_file)
 
 
-class MissingFilesError(FileNotFoundError):
+class MissingFilesError(SuperDepthError, FileNotFoundError):
     """Files referenced by a split do not exist. ``missing`` holds ``(entry, path)`` pairs, all of them."""
 
     def __init__(self, message: str, missing: list[tuple[SplitEntry, Path]]):
         super().__init__(message)
         self.missing = missing
+
+
+def check_inside_root(
+    entries: Iterable[SplitEntry], root: str | Path, folder_of: Callable[[SplitEntry], Path]
+) -> None:
+    """Raise one :class:`DataError` naming every split line whose folder resolves outside ``root``.
+
+    Paths are made absolute and normalised lexically (``..`` collapsed, symlinks not followed): the split file
+    is data and must not reach out of the root by its text, while symlinks inside the root were put there
+    by the root's owner (a KITTI tree assembled from drives on several disks) and are followed as they are.
+    Resolved once per folder.
+    """
+    resolved_root = _lexical(Path(root))
+    resolved: dict[str, Path | None] = {}  # folder -> where it resolves to if outside the root, else None
+    outside: dict[tuple[Path, str], list[int]] = {}
+    for entry in entries:
+        if entry.folder not in resolved:
+            folder = _lexical(folder_of(entry))
+            resolved[entry.folder] = None if folder.is_relative_to(resolved_root) else folder
+        if resolved[entry.folder] is not None:
+            outside.setdefault((entry.split_file, entry.folder), []).append(entry.line_number)
+    if not outside:
+        return
+    lines = [
+        f"{split_file}: {'line' if len(numbers) == 1 else 'lines'} {_line_ranges(numbers)}: folder {folder!r} "
+        f"resolves to {resolved[folder]}"
+        for (split_file, folder), numbers in outside.items()
+    ]
+    raise DataError(f"split entries must name folders inside the data root {resolved_root}, but " + "; ".join(lines))
+
+
+def _lexical(path: Path) -> Path:
+    return Path(os.path.normpath(os.path.abspath(path)))
 
 
 def _line_ranges(numbers: Sequence[int]) -> str:

@@ -9,19 +9,41 @@ import numpy as np
 from PIL import Image
 
 from superdepth.data.kitti.calib import RawCalibration
+from superdepth.errors import DataError
 
 __all__ = ["read_depth_png", "read_velodyne_points", "velodyne_to_depth"]
 
 
+POINT_BYTES = 16  # x, y, z, reflectance: 4 little-endian float32
+
+
 def read_velodyne_points(path: str | Path) -> np.ndarray:
-    """``(N, 4)`` float32 velodyne points ``x, y, z, reflectance`` (x forward, y left, z up, metres) of a ``.bin``."""
+    """``(N, 4)`` float32 velodyne points ``x, y, z, reflectance`` (x forward, y left, z up, metres) of a ``.bin``.
+
+    Raises:
+        FileNotFoundError: ``path`` does not exist.
+        DataError: the file is empty or not a whole number of 16-byte points (a truncated or foreign file;
+            reading it as float32 would drop the tail silently), or it holds non-finite values. An empty scan is
+            an error, not an image without ground truth: the metrics would skip that image without saying so.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"velodyne scan not found: {path}")
-    raw = np.fromfile(path, dtype=np.float32)
-    if raw.size % 4:
-        raise ValueError(f"{path}: a velodyne scan holds 4 float32 per point, got {raw.size} values")
-    return raw.reshape(-1, 4)
+    size = path.stat().st_size
+    if size == 0 or size % POINT_BYTES:
+        raise DataError(
+            f"{path}: a velodyne scan is a non-zero multiple of {POINT_BYTES} bytes (4 float32 per point), got "
+            f"{size} bytes" + (f" ({size // POINT_BYTES} points and {size % POINT_BYTES} bytes)" if size else "")
+        )
+    raw = np.fromfile(path, dtype="<f4")
+    finite = np.isfinite(raw)
+    if not finite.all():
+        first = int(np.flatnonzero(~finite)[0])
+        raise DataError(
+            f"{path}: {int((~finite).sum())} non-finite value(s) in {size} bytes, the first in point {first // 4} "
+            f"(value {raw[first]}); velodyne points must be finite"
+        )
+    return raw.astype(np.float32, copy=False).reshape(-1, 4)
 
 
 def velodyne_to_depth(
@@ -85,5 +107,5 @@ def read_depth_png(path: str | Path) -> np.ndarray:
     except Exception as error:  # PIL raises several types for corrupt files
         raise OSError(f"cannot read depth PNG {path}: {error}") from error
     if values.ndim != 2 or values.dtype not in (np.uint16, np.int32):
-        raise ValueError(f"{path}: a depth PNG must be single-channel 16-bit, got shape {values.shape} {values.dtype}")
+        raise DataError(f"{path}: a depth PNG must be single-channel 16-bit, got shape {values.shape} {values.dtype}")
     return values.astype(np.float32) / 256.0

@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from superdepth.errors import SuperDepthError
+
 from . import kitti_format as kf
 from .path import FRAME_RATE_HZ, drive_path, vehicle_path
 from .render import MAX_DEPTH_M, DriveScene, SensorModel, render_frame, render_noise_free, through_sensor
@@ -68,7 +70,7 @@ DEFAULT_HEIGHT = 192
 DEFAULT_ODOMETRY_FRAMES = 1550
 
 
-class WorldError(RuntimeError):
+class WorldError(SuperDepthError, RuntimeError):
     """The target folder cannot hold (or does not hold) the requested world."""
 
 

@@ -1,0 +1,149 @@
+"""A checkpoint's stored config is data: no entry point imports or calls what it names unless it is on the
+allowlist, wherever the payload hides (nested, in a list, in _args_, under _partial_, in the data config)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from hydra import compose, initialize_config_dir
+from PIL import Image
+
+from superdepth.checkpoint import CheckpointError, load_checkpoint, saved_config
+from superdepth.config import CONF_DIR
+from superdepth.trusted_targets import (
+    TRUSTED_TARGETS,
+    TRUSTED_TARGETS_ENV,
+    UntrustedConfigError,
+    check_trusted_config,
+)
+
+from run_helpers import PAYLOAD_PLACES, code_payload, tiny_world_overrides, train_one_step, write_config_payload_checkpoint
+
+
+@pytest.fixture(scope="module")
+def real_checkpoint(tmp_path_factory) -> Path:
+    return train_one_step(tmp_path_factory.mktemp("trust"))
+
+
+def _compose(config: str, overrides: list[str]):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config, overrides=overrides)
+
+
+def _predict(checkpoint: Path, tmp: Path) -> None:
+    from superdepth.predict import predict
+
+    image = tmp / "frame.png"
+    Image.fromarray(np.zeros((64, 128, 3), np.uint8)).save(image)
+    predict(_compose("predict", [f"checkpoint={checkpoint}", f"input={image}", f"output_dir={tmp / 'out'}",
+                                 "progress_bar=false"]))
+
+
+def _evaluate(checkpoint: Path, tmp: Path) -> None:
+    from superdepth.evaluate import evaluate_depth
+
+    evaluate_depth(_compose("eval", [f"checkpoint={checkpoint}", f"output_dir={tmp / 'out'}", "progress_bar=false",
+                                     "num_workers=0"]))
+
+
+def _evaluate_odometry(checkpoint: Path, tmp: Path) -> None:
+    from superdepth.evaluate_odometry import evaluate_odometry
+
+    evaluate_odometry(_compose("eval", ["task=odometry", f"checkpoint={checkpoint}", f"output_dir={tmp / 'out'}",
+                                        "progress_bar=false", "num_workers=0"]))
+
+
+def _export(checkpoint: Path, tmp: Path) -> None:
+    from superdepth.export import export
+
+    export(_compose("export", [f"checkpoint={checkpoint}", f"output_dir={tmp / 'out'}"]))
+
+
+def _train_with(key: str):
+    def train(checkpoint: Path, tmp: Path) -> None:
+        from superdepth.train import run
+
+        overrides = [*tiny_world_overrides(tmp / "world"), "resolution=128x64", "trainer.max_steps=1",
+                     "progress_bar=false", "report_baseline=false", "model.depth_net.width_multiplier=0.25",
+                     f"{key}={checkpoint}"]
+        run(_compose("train", overrides), run_dir=tmp / "run")
+
+    return train
+
+
+ENTRY_POINTS = {
+    "predict": _predict,
+    "eval": _evaluate,
+    "eval task=odometry": _evaluate_odometry,
+    "export": _export,
+    "init_from=": _train_with("init_from"),
+    "ckpt_path=": _train_with("ckpt_path"),
+}
+
+
+@pytest.mark.parametrize("place", sorted(PAYLOAD_PLACES))
+@pytest.mark.parametrize("entry_point", sorted(ENTRY_POINTS))
+def test_no_entry_point_runs_code_from_a_checkpoint_config(real_checkpoint, tmp_path, entry_point, place):
+    evil = tmp_path / "evil.ckpt"
+    marker, key_path = write_config_payload_checkpoint(real_checkpoint, evil, place)
+    with pytest.raises(CheckpointError) as refused:
+        ENTRY_POINTS[entry_point](evil, tmp_path)
+    assert not marker.exists(), f"{entry_point}: the payload {place} ran"
+    message = str(refused.value)
+    assert str(evil) in message and key_path in message and "shutil.copyfile" in message
+
+
+def test_the_real_checkpoint_passes_the_check(real_checkpoint):
+    # The allowlist holds every class the real configs build: a checkpoint of ours is not refused.
+    config = saved_config(load_checkpoint(real_checkpoint), real_checkpoint)
+    assert config.model._target_ == "superdepth.system.SuperDepthModule"
+
+
+def test_every_target_in_the_configs_is_trusted():
+    named = set()
+
+    def collect(node):
+        if isinstance(node, dict):
+            for key, value in node.items():
+                if key == "_target_":
+                    named.add(value)
+                collect(value)
+        elif isinstance(node, list):
+            for value in node:
+                collect(value)
+
+    for path in CONF_DIR.rglob("*.yaml"):
+        collect(yaml.safe_load(path.read_text()))
+    assert named, "no _target_ found in conf/"
+    assert named <= TRUSTED_TARGETS, f"conf/ names classes the checkpoint check would refuse: {named - TRUSTED_TARGETS}"
+
+
+@pytest.mark.parametrize(
+    ("config", "key_path"),
+    [
+        ({"a": {"b": [0, {"c": code_payload(Path("x"))}]}}, "a.b[1].c._target_"),
+        ({"_target_": "superdepth.networks.posenet.PoseNet", "_args_": [code_payload(Path("x"))]}, "_args_[0]._target_"),
+        ({"opt": {"_target_": "torch.optim.Adam", "_partial_": True, "betas": [code_payload(Path("x"))]}},
+         "opt.betas[0]._target_"),
+        ({"a": {"_target_": 42}}, "a._target_"),
+        ({"a": {"_partial_": {"_target_": "os.system"}}}, "a._partial_"),
+        ({"a": "${oc.env:HOME}"}, "a"),
+        ({"a": {"${oc.decode:x}": 1}}, "a.${oc.decode:x}"),
+    ],
+)
+def test_check_names_the_key_path_of_the_first_offence(config, key_path):
+    with pytest.raises(UntrustedConfigError) as refused:
+        check_trusted_config(config, "file f.ckpt")
+    assert str(refused.value).startswith(f"file f.ckpt: refused: {key_path} ")
+
+
+def test_trusted_configs_and_user_trusted_classes_pass(monkeypatch):
+    check_trusted_config({"m": {"_target_": "superdepth.networks.posenet.PoseNet", "num_context": 2},
+                          "o": {"_target_": "torch.optim.AdamW", "_partial_": True, "lr": 1e-4}}, "f")
+    with pytest.raises(UntrustedConfigError):
+        check_trusted_config({"m": {"_target_": "my_lab.nets.MyNet"}}, "f")
+    monkeypatch.setenv(TRUSTED_TARGETS_ENV, "my_lab.nets.MyNet, my_lab.nets.Other")
+    check_trusted_config({"m": {"_target_": "my_lab.nets.MyNet"}}, "f")
