@@ -10,13 +10,14 @@
 #   the three long train drives: 613 steps per epoch at batch 8) with the depth net frozen (model.freeze_depth:
 #   the pose net alone, on the stereo model's depth, cheaper per step than the paper's joint optimisation; flips
 #   without the stereo swap, which need no partner images of the context frames)
-#   for 5 epochs, the learning rate cut to 0.4x every 2 epochs, under the trainer's bf16-mixed precision: the
-#   frozen depth net runs in bfloat16, the pose net and its loss always in float32 (SuperDepthModule._pose_loss;
-#   with the pose net in bfloat16 too the test drive scored t_rel 40 % / r_rel 21 deg/100 m: docs/odometry.md).
+#   for 5 epochs, the learning rate cut to 0.4x every 2 epochs, in float32. On the test drive: float32 21 % / 9
+#   deg/100 m; bf16-mixed with the pose net and its loss in float32 (as SuperDepthModule._pose_loss now always
+#   runs them) and the frozen depth net in bfloat16 33 % / 17, at about the same step time; all bf16-mixed
+#   40 % / 21 (docs/odometry.md).
 cpu:
   stereo: [trainer.max_epochs=24, trainer.max_steps=-1, trainer.check_val_every_n_epoch=4, data.num_workers=2]
   finetune: [trainer.max_epochs=2, trainer.max_steps=-1, trainer.check_val_every_n_epoch=1, data.num_workers=2]
-  pose: [model.freeze_depth=true, data.augment.flip_mode=mirror, trainer.max_epochs=5, trainer.max_steps=-1,
+  pose: [model.freeze_depth=true, data.augment.flip_mode=mirror, trainer.precision=32, trainer.max_epochs=5, trainer.max_steps=-1,
          trainer.check_val_every_n_epoch=1, model.scheduler.step_size=2, model.scheduler.gamma=0.4, data.num_workers=2]
 paper:
   stereo: []

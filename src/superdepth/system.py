@@ -191,9 +191,8 @@ class SuperDepthModule(pl.LightningModule):
         # The whole pose branch runs in float32, also under a bfloat16-mixed trainer (where only the depth net
         # keeps bfloat16): the depth for the warp, which bfloat16 would round to 8 significant bits (steps of
         # 0.4-0.8 %), and PoseNet with the multi-view loss, whose metric translations and photometric
-        # residuals bfloat16 rounds likewise. PoseNet is small: float32 costs about 0.08 s of a 0.35 s pose-only
-        # step at 256x96, batch 8, on the 2-core CPU, where the frozen depth net in float32 would cost 0.4 s
-        # more (docs/odometry.md).
+        # residuals bfloat16 rounds likewise. Measured in the pose-only stage on the 2-core CPU (256x96, batch 8):
+        # 0.51-0.65 s per step this way, 0.68 s all in float32, 0.45 s all in bfloat16 (docs/odometry.md).
         with autocast_disabled(image.device):
             disparity = disparity.float()
             if disparity.shape[-2:] != (height, width):
