@@ -10,10 +10,10 @@
 #   the three long train drives: 613 steps per epoch at batch 8) with the depth net frozen (model.freeze_depth:
 #   the pose net alone, on the stereo model's depth, cheaper per step than the paper's joint optimisation; flips
 #   without the stereo swap, which need no partner images of the context frames)
-#   for 5 epochs, the learning rate cut to 0.4x every 2 epochs, in float32. On the test drive: float32 21 % / 9
-#   deg/100 m; bf16-mixed with the pose net and its loss in float32 (as SuperDepthModule._pose_loss now always
-#   runs them) and the frozen depth net in bfloat16 33 % / 17, at about the same step time; all bf16-mixed
-#   40 % / 21 (docs/odometry.md).
+#   for 5 epochs, the learning rate cut to 0.4x every 2 epochs, in float32. On the test drive, one run per
+#   setting except float32: float32 21 % / 9 deg/100 m and 46 % / 24 (two runs: the spread is that large);
+#   bf16-mixed with the frozen depth net in bfloat16 (the pose net and its loss run in float32 whatever the
+#   trainer's precision) 33 % / 17, at about the same step time; all bf16-mixed 40 % / 21 (docs/odometry.md).
 cpu:
   stereo: [trainer.max_epochs=24, trainer.max_steps=-1, trainer.check_val_every_n_epoch=4, data.num_workers=2]
   finetune: [trainer.max_epochs=2, trainer.max_steps=-1, trainer.check_val_every_n_epoch=1, data.num_workers=2]
