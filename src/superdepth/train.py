@@ -10,8 +10,11 @@ checkpoint, and writes into the Hydra run dir:
 - ``.hydra/``: the composed config, so the run can be reproduced.
 
 ``ckpt_path=last`` resumes from ``checkpoints/last.ckpt`` of the run dir (give ``hydra.run.dir=`` of the
-run to resume); ``ckpt_path=PATH`` resumes from a file. Resuming restores the global step, the optimiser
-and scheduler state, and the position in the epoch's data order.
+run to resume; ``last-previous.ckpt`` if ``last.ckpt`` is damaged); ``ckpt_path=PATH`` resumes from a file.
+Resuming restores the global step, the optimiser and scheduler state, and the position in the epoch's data
+order. The run holds its folder (``superdepth.run_folder``): a second run there is refused, and a new run into a
+folder that holds one needs ``overwrite=true``. Checkpoints are written atomically
+(``superdepth.checkpoint_io``); SIGTERM writes ``last.ckpt`` and exits 143. See docs/trust_and_durability.md.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from superdepth.checkpoint import CheckpointError, CorruptCheckpointError, load_checkpoint, saved_config
 from superdepth.checkpoint_io import choose_resume_checkpoint, remove_stale_partials
