@@ -24,6 +24,8 @@ import os
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from omegaconf import Container, OmegaConf
+
 from superdepth.errors import SuperDepthError
 
 __all__ = ["TRUSTED_TARGETS", "TRUSTED_TARGETS_ENV", "UntrustedConfigError", "check_trusted_config", "trusted_targets"]
@@ -88,13 +90,8 @@ def check_trusted_config(config: Any, source: str, error: type[Exception] = Untr
     ``OmegaConf.create`` (a DictConfig is converted without resolving). ``source``: how the message names the
     file, e.g. ``"checkpoint runs/x/last.ckpt"``.
     """
-    try:
-        from omegaconf import Container, OmegaConf
-
-        if isinstance(config, Container):
-            config = OmegaConf.to_container(config, resolve=False)
-    except ImportError:  # pragma: no cover - omegaconf is a dependency
-        pass
+    if isinstance(config, Container):
+        config = OmegaConf.to_container(config, resolve=False)
     allowed = trusted_targets()
     hint = (f"superdepth only builds its own classes and the torch optimisers / schedulers it lists "
             f"(superdepth.trusted_targets); trust a class of your own with {TRUSTED_TARGETS_ENV}=module.Class")

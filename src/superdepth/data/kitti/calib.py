@@ -19,6 +19,7 @@ __all__ = [
     "CalibrationError",
     "OdometryCalibration",
     "RawCalibration",
+    "calib_matrix",
     "camera_offset",
     "read_calib_file",
     "read_odometry_calibration",
@@ -78,7 +79,9 @@ def read_calib_file(path: str | Path) -> dict[str, np.ndarray]:
     return entries
 
 
-def _matrix(entries: dict[str, np.ndarray], key: str, shape: tuple[int, int], path: Path) -> np.ndarray:
+def calib_matrix(entries: dict[str, np.ndarray], key: str, shape: tuple[int, int], path: Path) -> np.ndarray:
+    """Entry ``key`` of a parsed calibration file (``read_calib_file``) as a matrix of ``shape``; a missing entry
+    or a wrong number of values is a ``CalibrationError`` naming the file and key."""
     if key not in entries:
         raise CalibrationError(f"{path}: missing entry {key!r} (found {sorted(entries)})")
     values = entries[key]
@@ -89,7 +92,7 @@ def _matrix(entries: dict[str, np.ndarray], key: str, shape: tuple[int, int], pa
 
 def _projection(entries: dict[str, np.ndarray], key: str, path: Path) -> np.ndarray:
     """The ``3 x 4`` projection matrix ``key``; its focal lengths must be positive (else no valid ``K``)."""
-    P = _matrix(entries, key, (3, 4), path)
+    P = calib_matrix(entries, key, (3, 4), path)
     if not (P[0, 0] > 0 and P[1, 1] > 0):
         raise CalibrationError(
             f"{path}: entry {key!r} has focal lengths fx={P[0, 0]:g}, fy={P[1, 1]:g} px; both must be positive"
@@ -177,16 +180,16 @@ def read_raw_calibration(date_dir: str | Path) -> RawCalibration:
             raise CalibrationError(f"{cam_path}: missing entry 'P_rect_0{c}'")
     image_size = {}
     for c in sorted(set(P_rect) & {int(k[-1]) for k in cam if k.startswith("S_rect_0")} | set(COLOUR_CAMERAS)):
-        size = _matrix(cam, f"S_rect_0{c}", (1, 2), cam_path)[0]
+        size = calib_matrix(cam, f"S_rect_0{c}", (1, 2), cam_path)[0]
         image_size[c] = (int(round(size[0])), int(round(size[1])))
         if min(image_size[c]) <= 0:
             raise CalibrationError(f"{cam_path}: entry 'S_rect_0{c}' must be a positive width and height, got {size}")
     velo_to_cam = np.eye(4)
-    velo_to_cam[:3, :3] = _matrix(velo, "R", (3, 3), velo_path)
-    velo_to_cam[:3, 3] = _matrix(velo, "T", (3, 1), velo_path)[:, 0]
+    velo_to_cam[:3, :3] = calib_matrix(velo, "R", (3, 3), velo_path)
+    velo_to_cam[:3, 3] = calib_matrix(velo, "T", (3, 1), velo_path)[:, 0]
     return RawCalibration(
         P_rect=P_rect,
-        R_rect_00=_matrix(cam, "R_rect_00", (3, 3), cam_path),
+        R_rect_00=calib_matrix(cam, "R_rect_00", (3, 3), cam_path),
         image_size=image_size,
         velo_to_cam=velo_to_cam,
     )
@@ -231,5 +234,5 @@ def read_odometry_calibration(path: str | Path) -> OdometryCalibration:
     for c in COLOUR_CAMERAS:
         if c not in P:
             raise CalibrationError(f"{path}: missing entry 'P{c}'")
-    velo_to_cam = _homogeneous(_matrix(entries, "Tr", (3, 4), path)) if "Tr" in entries else np.eye(4)
+    velo_to_cam = _homogeneous(calib_matrix(entries, "Tr", (3, 4), path)) if "Tr" in entries else np.eye(4)
     return OdometryCalibration(P=P, velo_to_cam=velo_to_cam)

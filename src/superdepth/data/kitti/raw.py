@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from superdepth.data.kitti.calib import RawCalibration, _matrix, read_calib_file, read_raw_calibration
+from superdepth.data.kitti.calib import RawCalibration, calib_matrix, read_calib_file, read_raw_calibration
 from superdepth.data.kitti.frames import README_HINT, DirectoryCache, StereoFrameDataset
 from superdepth.data.kitti.splits import read_split_file
 from superdepth.data.kitti.velodyne import read_depth_png, read_velodyne_points, velodyne_to_depth
@@ -133,8 +133,8 @@ class RawLayout:
         path = self.root / date / "calib_imu_to_velo.txt"
         entries = read_calib_file(path)
         imu_to_velo = np.eye(4)
-        imu_to_velo[:3, :3] = _matrix(entries, "R", (3, 3), path)
-        imu_to_velo[:3, 3] = _matrix(entries, "T", (3, 1), path)[:, 0]
+        imu_to_velo[:3, :3] = calib_matrix(entries, "R", (3, 3), path)
+        imu_to_velo[:3, 3] = calib_matrix(entries, "T", (3, 1), path)[:, 0]
         calib = self.calibration(date)
         R_rect = np.eye(4)
         R_rect[:3, :3] = calib.R_rect_00
