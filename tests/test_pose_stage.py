@@ -145,3 +145,80 @@ def test_pose_branch_runs_in_float32_under_a_bfloat16_autocast():
     torch.testing.assert_close(loss, reference, rtol=1e-6, atol=0)
     for grad, reference_grad in zip((p.grad for p in module.pose_net.parameters()), reference_grads):
         torch.testing.assert_close(grad, reference_grad, rtol=1e-5, atol=1e-9)
+
+
+class CountingDisparity(SmoothDisparity):
+    """SmoothDisparity plus a count of its forward passes, scaled by the image's mean so inputs differ."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls = 0
+
+    def forward(self, image: torch.Tensor) -> list[torch.Tensor]:
+        self.calls += 1
+        return [super().forward(image)[0] * (1.0 + image.mean(dim=(1, 2, 3)).view(-1, 1, 1, 1))]
+
+
+def _frozen_module(depth_net: nn.Module, cache_mb: float) -> SuperDepthModule:
+    return SuperDepthModule(depth_net=depth_net, stereo_loss=StereoLoss(),
+                            optimizer=functools.partial(torch.optim.Adam, lr=1e-4), pose_net=PoseNet(num_context=2),
+                            multiview_loss=MultiViewLoss(alpha=0.05), stage="pose", freeze_depth=True,
+                            frozen_disparity_cache_mb=cache_mb)
+
+
+def _indexed_batch(index: list[int], mirrored: list[bool], seed: int) -> dict[str, torch.Tensor]:
+    generator = torch.Generator().manual_seed(seed)
+    image = torch.rand(len(index), 3, 32, 64, generator=generator)
+    return {"image": image, "stereo": torch.rand(image.shape, generator=generator),
+            "context": torch.rand(len(index), 2, 3, 32, 64, generator=generator),
+            "K": torch.tensor([[40.0, 0, 32], [0, 40, 16], [0, 0, 1]]).expand(len(index), 3, 3),
+            "baseline": torch.full((len(index),), 0.5), "index": torch.tensor(index), "mirrored": torch.tensor(mirrored)}
+
+
+def test_frozen_disparity_is_computed_once_per_training_sample_and_reused_exactly():
+    torch.manual_seed(0)
+    depth_net = CountingDisparity()
+    module = _frozen_module(depth_net, cache_mb=1)
+    module.train()
+    first = _indexed_batch([3, 7], [False, True], seed=0)
+    loss, _, (disparity,) = module.objective(first)
+    assert depth_net.calls == 1 and len(module.frozen_disparity_cache) == 2
+    # The same samples again (other colours, as a new colour draw would give): served from the cache, the
+    # disparity and so the loss of the first draw's images exactly.
+    again = dict(first, image=first["image"] * 0.9)
+    _, _, (cached,) = module.objective(again)
+    assert depth_net.calls == 1
+    torch.testing.assert_close(cached, disparity, rtol=0, atol=0)
+    loss_again, _, _ = module.objective(dict(again, image=first["image"]))
+    torch.testing.assert_close(loss_again, loss, rtol=0, atol=0)
+    # Another mirror state of a cached index is another sample: only that one is computed (then cached), and
+    # the batch is what the net gives for all of it.
+    mixed = _indexed_batch([3, 7], [True, True], seed=1)
+    _, _, (disparity,) = module.objective(mixed)
+    assert depth_net.calls == 2 and len(module.frozen_disparity_cache) == 3
+    torch.testing.assert_close(disparity[0], CountingDisparity()(mixed["image"])[0][0], rtol=1e-6, atol=0)
+    torch.testing.assert_close(disparity[1], cached[1], rtol=0, atol=0)
+    # Validation samples are another dataset's indices: never served from nor added to the cache.
+    module.eval()
+    module.objective(first)
+    assert depth_net.calls == 3 and len(module.frozen_disparity_cache) == 3
+
+
+def test_frozen_disparity_cache_respects_its_budget_and_can_be_off():
+    depth_net = CountingDisparity()
+    module = _frozen_module(depth_net, cache_mb=0)
+    module.train()
+    batch = _indexed_batch([0, 1], [False, False], seed=0)
+    module.objective(batch)
+    module.objective(batch)
+    assert depth_net.calls == 2 and len(module.frozen_disparity_cache) == 0
+    # 32x64 float32 disparities are 8 KiB each: a 20 KiB budget holds two, the third is recomputed every time.
+    depth_net = CountingDisparity()
+    module = _frozen_module(depth_net, cache_mb=20 / 1024)
+    module.train()
+    module.objective(_indexed_batch([0, 1, 2], [False] * 3, seed=0))
+    assert len(module.frozen_disparity_cache) == 2 and module.frozen_disparity_cache.used_bytes == 2 * 8192
+    module.objective(_indexed_batch([0, 1, 2], [False] * 3, seed=0))
+    assert depth_net.calls == 2
+    with pytest.raises(ValueError, match="model.frozen_disparity_cache_mb"):
+        _frozen_module(CountingDisparity(), cache_mb=-1)

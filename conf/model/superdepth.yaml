@@ -11,6 +11,11 @@ channels_last: true
 # Pose stage only: train the pose net alone on the frozen depth net's disparity (fast iteration); false is the
 # paper's joint optimisation of Eq. 3 and Eq. 8.
 freeze_depth: false
+# With freeze_depth: reuse the frozen net's disparity of each training sample from the first epoch on, held in
+# host memory up to this many MiB (0: recompute every step). 96 KiB per sample and mirror state at 256x96: the
+# synthetic pose data's 4910 triplets in both states take ~0.9 GiB. At 1024x384 it is 1.5 MiB each, so on KITTI
+# the cache fills up and the samples beyond it are recomputed.
+frozen_disparity_cache_mb: 2048
 
 depth_net:
   _target_: superdepth.networks.dispnet.DispNet

@@ -8,17 +8,16 @@
 #   schedule validates on its last epoch, so the best checkpoint (by val/abs_rel) can be the last one.
 #   The pose stage (odometry table) trains on data=synthetic_eigen's 4910 triplets (the depth train drives and
 #   the three long train drives: 613 steps per epoch at batch 8) with the depth net frozen (model.freeze_depth:
-#   the pose net alone, on the stereo model's depth, cheaper per step than the paper's joint optimisation; flips
-#   without the stereo swap, which need no partner images of the context frames)
-#   for 5 epochs, the learning rate cut to 0.4x every 2 epochs, in float32. On the test drive, one run per
-#   setting except float32: float32 21 % / 9 deg/100 m and 46 % / 24 (two runs: the spread is that large);
-#   bf16-mixed with the frozen depth net in bfloat16 (the pose net and its loss run in float32 whatever the
-#   trainer's precision) 33 % / 17, at about the same step time; all bf16-mixed 40 % / 21 (docs/odometry.md).
+#   the pose net alone, on the stereo model's depth; its disparity of each sample is computed once and cached,
+#   model.frozen_disparity_cache_mb; flips without the stereo swap, which need no partner images of the context
+#   frames) for 10 epochs, the learning rate cut to 0.4x every 4 epochs, in float32, validated on epochs 5 and 10.
+#   Test drive 13 (docs/odometry.md): 12.8 % / 6.1 deg/100 m after 10 epochs (0.31 s per step once cached), where
+#   5 epochs at 0.58 s per step scored 21 % / 9 and 46 % / 24 in two runs.
 cpu:
   stereo: [trainer.max_epochs=24, trainer.max_steps=-1, trainer.check_val_every_n_epoch=4, data.num_workers=2]
   finetune: [trainer.max_epochs=2, trainer.max_steps=-1, trainer.check_val_every_n_epoch=1, data.num_workers=2]
-  pose: [model.freeze_depth=true, data.augment.flip_mode=mirror, trainer.precision=32, trainer.max_epochs=5, trainer.max_steps=-1,
-         trainer.check_val_every_n_epoch=1, model.scheduler.step_size=2, model.scheduler.gamma=0.4, data.num_workers=2]
+  pose: [model.freeze_depth=true, data.augment.flip_mode=mirror, trainer.precision=32, trainer.max_epochs=10, trainer.max_steps=-1,
+         trainer.check_val_every_n_epoch=5, model.scheduler.step_size=4, model.scheduler.gamma=0.4, data.num_workers=2]
 paper:
   stereo: []
   finetune: []

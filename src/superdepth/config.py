@@ -16,6 +16,7 @@ __all__ = [
     "check_resolution",
     "check_train_config",
     "config_summary",
+    "evaluation_data_config",
     "group_choices",
     "quiet_known_warnings",
 ]
@@ -141,3 +142,23 @@ def config_summary(cfg: DictConfig) -> dict[str, Any]:
         "devices": OmegaConf.select(cfg, "trainer.devices"),
     }
     return summary
+
+
+def evaluation_data_config(cfg: DictConfig, run_cfg: DictConfig | None) -> DictConfig:
+    """The data config an evaluation (``conf/eval.yaml``, any task) reads.
+
+    The ``data=`` choice of the evaluation command when it has one, else the checkpoint's own (``run_cfg``),
+    resolved; at the checkpoint's training resolution where there is a checkpoint, with the evaluation's
+    ``batch_size`` and ``num_workers``.
+    """
+    if cfg.get("data") is not None:
+        data = OmegaConf.create(OmegaConf.to_container(cfg.data, resolve=False))
+    elif run_cfg is not None:
+        data = OmegaConf.create(OmegaConf.to_container(run_cfg.data, resolve=True))
+    else:
+        raise ConfigError("evaluate: give checkpoint=PATH (its data config is used) or a data=<group> choice")
+    if run_cfg is not None:
+        data.height, data.width = int(run_cfg.resolution.height), int(run_cfg.resolution.width)
+    data.eval_batch_size = int(cfg.batch_size)
+    data.num_workers = int(cfg.num_workers)
+    return data

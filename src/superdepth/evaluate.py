@@ -33,8 +33,9 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from superdepth.config import CONF_DIR, quiet_known_warnings
+from superdepth.config import CONF_DIR, evaluation_data_config, quiet_known_warnings
 from superdepth.errors import ConfigError, report_user_errors
+from superdepth.evaluate_odometry import evaluate_odometry
 from superdepth.report import METRIC_KEYS
 
 __all__ = ["evaluate_depth", "main"]
@@ -42,33 +43,19 @@ __all__ = ["evaluate_depth", "main"]
 log = logging.getLogger(__name__)
 
 
-def _data_config(cfg: DictConfig, run_cfg: DictConfig | None) -> DictConfig:
-    if cfg.get("data") is not None:
-        data = OmegaConf.create(OmegaConf.to_container(cfg.data, resolve=False))
-    elif run_cfg is not None:
-        data = OmegaConf.create(OmegaConf.to_container(run_cfg.data, resolve=True))
-    else:
-        raise ConfigError("evaluate: give checkpoint=PATH (its data config is used) or a data=<group> choice")
-    if run_cfg is not None:
-        data.height, data.width = int(run_cfg.resolution.height), int(run_cfg.resolution.width)
-    data.eval_batch_size = int(cfg.batch_size)
-    data.num_workers = int(cfg.num_workers)
-    return data
-
-
 def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
     """Score a checkpoint (or a predictions file) on the test split; returns what ``depth_metrics.json`` holds."""
     from rich.progress import track
 
     from superdepth.checkpoint import load_module, resolve_device
-    from superdepth.data.kitti.export_gt import read_gt_npz_item
+    from superdepth.data.kitti.gt_npz import read_gt_npz_item
     from superdepth.metrics.depth import DepthMetrics
 
     if (cfg.checkpoint is None) == (cfg.predictions is None):
         raise ConfigError("evaluate: give exactly one of checkpoint=PATH and predictions=PATH.npz")
     device = resolve_device(cfg.get("device"))
     module, run_cfg = (load_module(cfg.checkpoint, map_location=device) if cfg.checkpoint is not None else (None, None))
-    datamodule = hydra.utils.instantiate(_data_config(cfg, run_cfg))
+    datamodule = hydra.utils.instantiate(evaluation_data_config(cfg, run_cfg))
     datamodule.prepare_data()
     datamodule.setup("test")
     metric = DepthMetrics(
@@ -118,8 +105,6 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
 def _hydra_main(cfg: DictConfig) -> None:
     quiet_known_warnings()
     if cfg.task == "odometry":
-        from superdepth.evaluate_odometry import evaluate_odometry
-
         result = evaluate_odometry(cfg)
         for key, average in result["averages"].items():
             if average["sequences"]:

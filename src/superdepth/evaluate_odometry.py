@@ -32,6 +32,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 
+from superdepth.config import evaluation_data_config
 from superdepth.errors import ConfigError, DataError
 
 __all__ = [
@@ -245,9 +246,7 @@ def _averages(sequences: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str,
 
 
 def _odometry_data_config(cfg: DictConfig, run_cfg: DictConfig | None) -> DictConfig:
-    from superdepth.evaluate import _data_config
-
-    data = _data_config(cfg, run_cfg)
+    data = evaluation_data_config(cfg, run_cfg)
     if data.get("layout") != "odometry":
         raise ConfigError(
             f"task=odometry needs data in the KITTI odometry layout (data.layout=odometry), got "

@@ -31,6 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from superdepth.frozen_disparity_cache import FrozenDisparityCache
 from superdepth.geometry.camera import disparity_to_depth
 from superdepth.geometry.warp import autocast_disabled
 from superdepth.metrics.depth import DepthMetrics, disparity_to_depth_at_gt_resolution
@@ -74,6 +75,9 @@ class SuperDepthModule(pl.LightningModule):
             convolutions under bf16 on CPU and on tensor-core GPUs).
         freeze_depth: pose stage only: train the pose net alone on the frozen depth net's disparity (see the
             module docstring); refused in the stereo stage, where nothing would be trained.
+        frozen_disparity_cache_mb: with ``freeze_depth``, keep the frozen net's disparity of each training
+            sample (dataset index, mirrored) in host memory up to this many MiB and reuse it in later epochs
+            (:class:`~superdepth.frozen_disparity_cache.FrozenDisparityCache`); 0 recomputes it every step.
     """
 
     def __init__(
@@ -92,6 +96,7 @@ class SuperDepthModule(pl.LightningModule):
         log_images_every_n_steps: int = 0,
         channels_last: bool = False,
         freeze_depth: bool = False,
+        frozen_disparity_cache_mb: float = 2048.0,
     ) -> None:
         super().__init__()
         if stage not in STAGES:
@@ -116,6 +121,11 @@ class SuperDepthModule(pl.LightningModule):
         self.freeze_depth = bool(freeze_depth)
         if self.freeze_depth:
             self.depth_net.requires_grad_(False)
+        budget = frozen_disparity_cache_mb
+        if isinstance(budget, bool) or not isinstance(budget, (int, float)) or not budget >= 0:
+            raise ValueError(f"model.frozen_disparity_cache_mb must be a number of MiB >= 0, got {budget!r}")
+        # Not module state: rebuilt from the frozen net in every fit, never saved with the weights.
+        self.frozen_disparity_cache = FrozenDisparityCache(budget if self.freeze_depth else 0)
         # The training calibration (focal length / image width, baseline in metres), recorded from the first
         # training batch and saved with the weights, so a checkpoint alone turns disparity into metric depth.
         self.register_buffer("calibration", torch.zeros(2))
@@ -153,8 +163,7 @@ class SuperDepthModule(pl.LightningModule):
         """The stage's self-supervised loss of a batch: (loss, named terms, disparity pyramid)."""
         image, source = batch["image"], batch["stereo"]
         if self.freeze_depth:
-            with torch.no_grad():
-                disparities = [d.detach() for d in self(image)]
+            disparities = [self._frozen_disparity(batch)]
             pose_loss, pose_terms = self._pose_loss(batch, disparities[0])
             return pose_loss, {f"pose/{k}": v for k, v in pose_terms.items()}, disparities
         disparities = self(image)
@@ -165,6 +174,29 @@ class SuperDepthModule(pl.LightningModule):
             loss = loss + pose_loss
             terms.update({f"pose/{k}": v for k, v in pose_terms.items()})
         return loss, terms, disparities
+
+    def _frozen_disparity(self, batch: Mapping[str, Any]) -> torch.Tensor:
+        """Finest disparity of the frozen depth net; in training, cached samples are not recomputed.
+
+        The frozen net runs in eval mode, where every sample's disparity depends on that sample alone, so the
+        samples missing from the cache can run as a smaller batch of their own.
+        """
+        image = batch["image"]
+        cache = self.frozen_disparity_cache
+        # Only training samples are cached: validation indices count another dataset's samples.
+        if not (self.training and cache.enabled and "index" in batch and "mirrored" in batch):
+            with torch.no_grad():
+                return self(image)[0].detach()
+        keys = cache.keys(batch["index"], batch["mirrored"])
+        rows = cache.lookup(keys)
+        missing = [i for i, row in enumerate(rows) if row is None]
+        if missing:
+            with torch.no_grad():
+                computed = self(image[missing])[0].detach()
+            cache.store([keys[i] for i in missing], computed)
+            for i, row in zip(missing, computed):
+                rows[i] = row
+        return torch.stack([row.to(image.device) for row in rows])
 
     def training_step(self, batch: Mapping[str, Any], batch_idx: int) -> torch.Tensor | None:
         image, source = batch["image"], batch["stereo"]

@@ -15,47 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
+from superdepth.data.kitti.gt_npz import KEY_FORMAT, count_gt_npz, read_gt_npz, read_gt_npz_item
 from superdepth.data.kitti.raw import RawLayout
 from superdepth.data.kitti.splits import check_files_exist, check_inside_root, read_split_file
 
 __all__ = ["count_gt_npz", "export_gt_depths", "main", "read_gt_npz", "read_gt_npz_item"]
-
-KEY_FORMAT = "depth_{:05d}"
-
-
-def _check_readable(npz: np.lib.npyio.NpzFile, path: Path) -> None:
-    if "data" in npz.files and not any(name.startswith("depth_") for name in npz.files):
-        raise ValueError(
-            f"{path} looks like a monodepth2 gt_depths.npz (a pickled object array under 'data'); superdepth reads "
-            f"only pickle-free files: re-export it with superdepth-export-gt"
-        )
-
-
-def count_gt_npz(path: str | Path) -> int:
-    """Number of depth maps in an exported ground-truth file."""
-    path = Path(path)
-    with np.load(path, allow_pickle=False) as npz:
-        _check_readable(npz, path)
-        return sum(name.startswith("depth_") for name in npz.files)
-
-
-def read_gt_npz_item(npz: np.lib.npyio.NpzFile, index: int, path: str | Path) -> np.ndarray:
-    """Depth map ``index`` (a split-line position) of an opened exported file, ``(H, W)`` float32 metres."""
-    key = KEY_FORMAT.format(index)
-    if key not in npz.files:
-        _check_readable(npz, Path(path))
-        raise KeyError(f"{path} has no depth map {index} (key {key!r})")
-    return npz[key]
-
-
-def read_gt_npz(path: str | Path) -> list[np.ndarray]:
-    """All depth maps of an exported ground-truth file, in split order."""
-    path = Path(path)
-    with np.load(path, allow_pickle=False) as npz:
-        _check_readable(npz, path)
-        count = sum(name.startswith("depth_") for name in npz.files)
-        return [read_gt_npz_item(npz, i, path) for i in range(count)]
-
 
 def export_gt_depths(
     root: str | Path,

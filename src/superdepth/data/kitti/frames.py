@@ -20,6 +20,7 @@ import torch
 from PIL import Image, ImageOps
 from torch.utils.data import Dataset
 
+from superdepth.data.kitti.gt_npz import count_gt_npz, read_gt_npz_item
 from superdepth.data.kitti.splits import MissingFilesError, SplitEntry, check_files_exist, check_inside_root
 from superdepth.data.transforms import flip_with_swap, mirror_sample, resize_image
 from superdepth.errors import DataError
@@ -324,8 +325,6 @@ class StereoFrameDataset(Dataset):
                 self.layout.camera_to_world(folder, entry.camera, entry.frame)  # reads and checks the poses
 
     def _check_gt_npz(self, num_entries: int) -> None:
-        from superdepth.data.kitti.export_gt import count_gt_npz  # late: export_gt imports raw, which imports this module
-
         if not self.gt_npz.is_file():
             raise MissingFilesError(f"ground-truth file not found: {self.gt_npz}", [])
         count = count_gt_npz(self.gt_npz)
@@ -354,8 +353,6 @@ class StereoFrameDataset(Dataset):
     def _gt_depth(self, sample: _Sample) -> np.ndarray:
         entry = sample.entry
         if self.gt_npz is not None:
-            from superdepth.data.kitti.export_gt import read_gt_npz_item
-
             if self._gt_file is None or self._gt_file_pid != os.getpid():
                 self._gt_file = np.load(self.gt_npz, allow_pickle=False)
                 self._gt_file_pid = os.getpid()
