@@ -6,6 +6,7 @@
 defaults:
   - _self_
   - optional data: null
+  - override hydra/job_logging: stdout
 
 # depth | odometry
 task: depth
@@ -40,9 +41,16 @@ segment_step: 10
 # Write plots/XX.png (top-down trajectory, prediction vs ground truth).
 plots: true
 
+# Hydra runs in the current folder (it would create hydra.run.dir before any check) and logs to the console only;
+# the command checks output_dir, creates it when it writes its results, and copies its log into
+# <output_dir>/evaluate.log, in Hydra's job-log format.
 hydra:
   run:
-    dir: ${output_dir}
+    dir: .
   output_subdir: null
   job:
     chdir: false
+  job_logging:
+    formatters:
+      simple:
+        format: '[%(asctime)s][%(name)s][%(levelname)s] - %(message)s'

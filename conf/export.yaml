@@ -1,5 +1,9 @@
 # `python -m superdepth.export checkpoint=PATH` (console script superdepth-export): ONNX and TorchScript of
 # the depth network, each checked against PyTorch before it is reported.
+defaults:
+  - override hydra/job_logging: stdout
+  - _self_
+
 checkpoint: ???
 output_dir: exports
 # plain: the network alone; flip: inside the flip-augmentation wrapper (image + mirror, blended borders).
@@ -14,9 +18,16 @@ check_batches: 2
 atol: 1.0e-4
 rtol: 1.0e-3
 
+# Hydra runs in the current folder (it would create hydra.run.dir before any check) and logs to the console only;
+# the command checks output_dir, creates it when it writes its results, and copies its log into
+# <output_dir>/export.log, in Hydra's job-log format.
 hydra:
   run:
-    dir: ${output_dir}
+    dir: .
   output_subdir: null
   job:
     chdir: false
+  job_logging:
+    formatters:
+      simple:
+        format: '[%(asctime)s][%(name)s][%(levelname)s] - %(message)s'

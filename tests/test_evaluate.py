@@ -71,6 +71,8 @@ def test_known_prediction_gives_the_analytic_metrics_through_the_cli(world_root,
                                    "median_scaling": False, "post_process": False}
     row = (tmp_path / "out" / "depth_metrics.md").read_text().splitlines()[-1]
     assert row.startswith("| gt_x0.9 | 0.100 |")
+    # The command's log, held until the output folder was created, then copied into it.
+    assert "][INFO] - " in (tmp_path / "out" / "evaluate.log").read_text()
 
 
 def test_median_scaling_recovers_a_scaled_prediction(world_root, tmp_path):

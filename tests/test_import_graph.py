@@ -9,6 +9,8 @@ still depend on each other. The graph is read from the source with ``ast`` (noth
 from __future__ import annotations
 
 import ast
+import io
+import tokenize
 from pathlib import Path
 
 import superdepth
@@ -107,3 +109,44 @@ def test_the_graph_reader_finds_a_cycle_and_its_absence():
 def test_the_package_has_no_import_cycle():
     cycle = find_cycle(_edges_without_packages(import_graph()))
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+
+def _function_level_imports(tree: ast.Module) -> list[ast.Import | ast.ImportFrom]:
+    """The import statements of ``tree`` outside the module body: in a function, method or class body (also
+    inside a ``try`` / ``if`` there). Module-level ``try`` / ``if`` blocks (``TYPE_CHECKING``) count as top level."""
+    found: list[ast.Import | ast.ImportFrom] = []
+
+    def visit(node: ast.AST, nested: bool) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.Import, ast.ImportFrom)):
+                if nested:
+                    found.append(child)
+                continue
+            visit(child, nested or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)))
+
+    visit(tree, False)
+    return found
+
+
+def _comment_lines(source: str) -> set[int]:
+    """The (1-based) numbers of the lines that hold a ``#`` comment (not a ``#`` inside a string)."""
+    tokens = tokenize.generate_tokens(io.StringIO(source).readline)
+    return {token.start[0] for token in tokens if token.type == tokenize.COMMENT}
+
+
+def test_function_level_imports_state_their_reason():
+    # The project rule: an import inside a function says why beside it (an optional dependency, a heavy import
+    # kept off the start-up of a command, an order that matters); everything else belongs at the top.
+    offenders = []
+    for path in _modules().values():
+        source = path.read_text(encoding="utf-8")
+        comments = _comment_lines(source)
+        for node in _function_level_imports(ast.parse(source, filename=str(path))):
+            # A comment on any line of the statement, or on the line just above its first line.
+            if not comments.intersection(range(node.lineno - 1, (node.end_lineno or node.lineno) + 1)):
+                offenders.append(f"{path.relative_to(PACKAGE_DIR.parent)}:{node.lineno}")
+    assert not offenders, (
+        f"{len(offenders)} function-level import(s) without a reason in a comment on the line or the line above "
+        "(move them to the top of the module, or say why they stay):\n" + "\n".join(offenders)
+    )

@@ -23,12 +23,15 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rich.progress import track
+
 __all__ = ["main", "measure"]
 
 UPSAMPLERS = ("resize_conv", "deconv", "subpixel", "bilinear")
 
 
 def _sync(device: str) -> None:
+    # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
     import torch
 
     if device == "cuda":
@@ -38,10 +41,11 @@ def _sync(device: str) -> None:
 def measure(upsampler: str, width: int, height: int, batch: int, precision: str, channels_last: bool,
             steps: int, warmup: int, device: str) -> dict[str, Any]:
     """One setting, in this process."""
+    # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
     import torch
 
-    from superdepth.losses.objectives import StereoLoss
-    from superdepth.networks.dispnet import DispNet
+    from superdepth.losses.objectives import StereoLoss  # imports torch: same reason
+    from superdepth.networks.dispnet import DispNet  # imports torch: same reason
 
     torch.manual_seed(0)
     net = DispNet(disp_upsampler=upsampler).to(device)
@@ -102,6 +106,7 @@ def measure(upsampler: str, width: int, height: int, batch: int, precision: str,
 
 
 def _machine(device: str) -> str:
+    # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
     import torch
 
     if device == "cuda":
@@ -140,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--one", help=argparse.SUPPRESS)  # internal: run one setting, print JSON
     args = parser.parse_args(argv)
 
-    import torch
+    import torch  # after parse_args: --help and argument errors do not wait for torch (~1.2 s)
 
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
     if args.one:
@@ -159,7 +164,6 @@ def main(argv: list[str] | None = None) -> int:
                     settings.append(dict(upsampler=upsampler, width=width, height=height, batch=args.batch,
                                          precision=precision, channels_last=cl == "on", steps=args.steps,
                                          warmup=args.warmup, device=device))
-    from rich.progress import track
 
     rows = []
     for setting in track(settings, description="benchmarking"):

@@ -17,6 +17,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
@@ -100,8 +101,6 @@ def load_module(path: str | Path, map_location: str | torch.device = "cpu") -> t
 
     Returns ``(module in eval mode on map_location, run config)``.
     """
-    import hydra
-
     checkpoint = load_checkpoint(path, map_location=map_location)
     cfg = saved_config(checkpoint, path)
     module = hydra.utils.instantiate(cfg.model)

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import logging
 import math
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
+from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from superdepth.errors import ConfigError
@@ -26,7 +29,7 @@ def _find_conf_dir() -> Path:
     override = os.environ.get("SUPERDEPTH_CONF_DIR")
     if override:
         return Path(override).expanduser().resolve()
-    # src/superdepth/config.py -> repository root / conf (the design card's top-level conf/).
+    # src/superdepth/config.py -> repository root / conf (the repository's top-level conf/).
     return Path(__file__).resolve().parents[2] / "conf"
 
 
@@ -42,9 +45,6 @@ def quiet_known_warnings() -> None:
     filtered. Hydra configures the root logger, and Lightning adds its own console handler on top, so each
     message would print twice: Lightning's handler goes, its records still reach Hydra's console and log file.
     """
-    import logging
-    import warnings
-
     warnings.filterwarnings("ignore", message=r".*LeafSpec.*", category=FutureWarning)
     warnings.filterwarnings("ignore", message=r".*LeafSpec.*", category=DeprecationWarning)
     for name in ("lightning", "lightning.pytorch", "lightning.fabric"):
@@ -116,8 +116,6 @@ def check_train_config(cfg: DictConfig) -> None:
 
 def group_choices() -> dict[str, str]:
     """The config-group choices of the current Hydra run (``{}`` outside Hydra)."""
-    from hydra.core.hydra_config import HydraConfig
-
     if not HydraConfig.initialized():
         return {}
     choices = HydraConfig.get().runtime.choices

@@ -32,23 +32,26 @@ import hydra
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
+from rich.progress import track
 
+from superdepth.checkpoint import load_module, resolve_device
 from superdepth.config import CONF_DIR, evaluation_data_config, quiet_known_warnings
 from superdepth.errors import ConfigError, report_user_errors
 from superdepth.evaluate_odometry import evaluate_odometry
+from superdepth.output_folder import check_output_dir, create_output_dir, log_file
 from superdepth.report import METRIC_KEYS
 
 __all__ = ["evaluate_depth", "main"]
 
 log = logging.getLogger(__name__)
+LOG_FILE = "evaluate.log"
 
 
 def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
     """Score a checkpoint (or a predictions file) on the test split; returns what ``depth_metrics.json`` holds."""
-    from rich.progress import track
-
-    from superdepth.checkpoint import load_module, resolve_device
+    # superdepth.data.kitti pulls in kornia (~0.3 s): kept off the start-up of superdepth-eval
     from superdepth.data.kitti.gt_npz import read_gt_npz_item
+    # superdepth.metrics pulls in torchmetrics (~1.4 s): kept off the start-up of superdepth-eval
     from superdepth.metrics.depth import DepthMetrics
 
     if (cfg.checkpoint is None) == (cfg.predictions is None):
@@ -91,8 +94,7 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
         "source": str(cfg.checkpoint if cfg.checkpoint is not None else cfg.predictions),
         "name": cfg.name,
     }
-    output_dir = Path(cfg.output_dir)
-    output_dir.mkdir(parents=True, exist_ok=True)
+    output_dir = create_output_dir(cfg.output_dir)
     (output_dir / "depth_metrics.json").write_text(json.dumps(result, indent=2) + "\n")
     row = "| " + " | ".join([str(cfg.name)] + [f"{values[k]:.3f}" for k in METRIC_KEYS]) + " |"
     header = "| | " + " | ".join(METRIC_KEYS) + " |\n|---|" + "---|" * len(METRIC_KEYS)
@@ -104,6 +106,12 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
 @report_user_errors("superdepth-eval")
 def _hydra_main(cfg: DictConfig) -> None:
     quiet_known_warnings()
+    # Checked before anything runs; created by the evaluation once it writes its results, the log held until then.
+    with log_file(check_output_dir(cfg.output_dir) / LOG_FILE, wait_for_folder=True):
+        _run_task(cfg)
+
+
+def _run_task(cfg: DictConfig) -> None:
     if cfg.task == "odometry":
         result = evaluate_odometry(cfg)
         for key, average in result["averages"].items():
@@ -115,7 +123,7 @@ def _hydra_main(cfg: DictConfig) -> None:
         print(f"written: {Path(cfg.output_dir) / 'odometry_metrics.json'}")
         return
     if cfg.task != "depth":
-        raise ValueError(f"evaluate: unknown task={cfg.task!r}; tasks: depth, odometry")
+        raise ConfigError(f"task={cfg.task}: unknown task; tasks: depth, odometry")
     result = evaluate_depth(cfg)
     metrics = result["metrics"]
     print(" ".join(f"{k} {metrics[k]:.4f}" for k in METRIC_KEYS) + f"  ({int(metrics['num_images'])} images)")

@@ -28,12 +28,17 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import hydra
 import numpy as np
 import torch
 from omegaconf import DictConfig
+from rich.progress import track
+from torch.utils.data import DataLoader
 
+from superdepth.checkpoint import load_module, resolve_device
 from superdepth.config import evaluation_data_config
 from superdepth.errors import ConfigError, DataError
+from superdepth.output_folder import check_output_dir, create_output_dir
 
 __all__ = [
     "constant_velocity_baseline",
@@ -78,6 +83,7 @@ def predict_sequence_poses(
     Returns:
         ``(num_frames, 4, 4)`` float64 target-camera-to-first-target-camera poses (``P_0 = I``).
     """
+    # superdepth.geometry pulls in kornia (~0.3 s): kept off the start-up of superdepth-eval
     from superdepth.geometry.pose import chain_relative_poses, invert_pose
 
     offsets = [int(o) for o in context_offsets]
@@ -128,10 +134,12 @@ def plot_trajectory(path: str | Path, gt: np.ndarray, pred: np.ndarray, title: s
                     baseline: np.ndarray | None = None) -> Path:
     """Top-down view (x right, z forward, metres) of ``(N, 4, 4)`` ground-truth and predicted poses, and of the
     constant-velocity ``baseline`` when given (dashed), as a PNG."""
+    # Here, not at the top: importing this module must not switch matplotlib's backend, and superdepth-eval
+    # would pay ~0.45 s at start-up for pyplot, which only the plots need.
     import matplotlib
 
     matplotlib.use("Agg")  # files only, no display
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after matplotlib.use("Agg")
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -292,11 +300,9 @@ def predict_trajectory(
     net was trained on. Returns ``(N, 4, 4)`` float64 camera-0-to-first-camera-0 poses (the frame of
     ``poses/XX.txt``), metres.
     """
-    from rich.progress import track
-    from torch.utils.data import DataLoader
-
+    # superdepth.data.datamodule imports Lightning (~2.5 s): kept off the start-up of superdepth-eval
     from superdepth.data.datamodule import collate_samples
-    from superdepth.data.kitti.odometry import KittiOdometryDataset
+    from superdepth.data.kitti.odometry import KittiOdometryDataset  # pulls in kornia (~0.3 s): same reason
 
     offsets = [int(o) for o in context_offsets]
     if len(offsets) != pose_net.num_context:
@@ -321,6 +327,7 @@ def predict_trajectory(
 
 
 def _read_prediction_file(folder: Path, name: str, num_frames: int) -> np.ndarray:
+    # superdepth.data.kitti pulls in kornia (~0.3 s): kept off the start-up of superdepth-eval
     from superdepth.data.kitti.odometry import read_poses
 
     path = folder / f"{name}.txt"
@@ -361,6 +368,7 @@ def training_motions(root: str | Path, sequences: Sequence[str | int]) -> tuple[
     Reads ``<root>/poses/XX.txt`` only (no images). Returns ``(M, 4, 4)`` float64 motions (camera ``i + 1`` to
     camera ``i``, metres; ``M = 0`` when none), the sequences read, and those without a poses file.
     """
+    # superdepth.data.kitti pulls in kornia (~0.3 s): kept off the start-up of superdepth-eval
     from superdepth.data.kitti.odometry import OdometryLayout, read_poses
 
     layout = OdometryLayout(root)
@@ -427,6 +435,7 @@ def constant_velocity_motion(
 def _trajectory_scores(gt: np.ndarray, pred: np.ndarray, lengths: Sequence[float], step: int, align: str,
                        segments: bool) -> dict[str, Any]:
     """t_rel / r_rel (``None`` unless ``segments``), segment counts and ATE of one ``(N, 4, 4)`` prediction."""
+    # superdepth.metrics pulls in torchmetrics (~1.4 s): kept off the start-up of superdepth-eval
     from superdepth.metrics.odometry import absolute_trajectory_error, kitti_odometry_errors
 
     if segments:
@@ -488,10 +497,9 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
     ``sequences``, ``averages``), or ``None`` with the reason in ``baselines_skipped.constant_velocity``;
     ``data`` the evaluation data's root and train / test sequences.
     """
-    import hydra
-
-    from superdepth.checkpoint import load_module, resolve_device
+    # superdepth.data.kitti pulls in kornia (~0.3 s): kept off the start-up of superdepth-eval
     from superdepth.data.kitti.odometry import OdometrySequence
+    # superdepth.metrics pulls in torchmetrics (~1.4 s): kept off the start-up of superdepth-eval
     from superdepth.metrics.odometry import relative_to_first
 
     if (cfg.checkpoint is None) == (cfg.predictions is None):
@@ -511,7 +519,7 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
     train_sequences = list(data.get("train_sequences") or [])
     test_sequences = list(data.get("test_sequences") or [])
     roles = sequence_roles(cfg.sequences, train_sequences, test_sequences)
-    output_dir = Path(cfg.output_dir)
+    output_dir = check_output_dir(cfg.output_dir)
 
     sequences: dict[str, dict[str, Any]] = {}
     ground_truth: dict[str, tuple[str, np.ndarray, bool]] = {}
@@ -574,7 +582,7 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
             if average["sequences"]:
                 log.info("constant-velocity baseline, %s: t_rel %s r_rel %s ate %s", label,
                          *(("-" if average[k] is None else f"{average[k]:.4f}") for k in ("t_rel", "r_rel", "ate")))
-    output_dir.mkdir(parents=True, exist_ok=True)
+    create_output_dir(output_dir)
     (output_dir / "odometry_metrics.json").write_text(json.dumps(result, indent=2) + "\n")
     (output_dir / "odometry_table.md").write_text(odometry_table_markdown(result, str(cfg.name)))
     return result

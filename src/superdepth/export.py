@@ -27,12 +27,15 @@ import torch
 from omegaconf import DictConfig
 from torch import nn
 
+from superdepth.checkpoint import load_module
 from superdepth.config import CONF_DIR, check_resolution, quiet_known_warnings
 from superdepth.errors import report_user_errors
+from superdepth.output_folder import check_output_dir, create_output_dir, log_file
 
 __all__ = ["FinestDisparity", "export", "main"]
 
 log = logging.getLogger(__name__)
+LOG_FILE = "export.log"
 
 VARIANTS = ("plain", "flip")
 FORMATS = ("onnx", "torchscript")
@@ -50,6 +53,7 @@ class FinestDisparity(nn.Module):
 
 
 def _variant_module(module: Any, variant: str) -> nn.Module:
+    # superdepth.networks pulls in kornia (~0.3 s): kept off the start-up of superdepth-export
     from superdepth.networks.flip import FlipAugmentation
 
     dispnet = module.depth_net.depth_net  # SuperDepthModule always wraps DispNet in FlipAugmentation
@@ -74,17 +78,15 @@ def _check(name: str, got: torch.Tensor, want: torch.Tensor, atol: float, rtol: 
 
 def export(cfg: DictConfig) -> dict[str, Any]:
     """Export every configured variant and format; returns what is written to ``export.json``."""
-    from superdepth.checkpoint import load_module
-
     unknown = [v for v in cfg.variants if v not in VARIANTS] + [f for f in cfg.formats if f not in FORMATS]
     if unknown:
         raise ValueError(f"export: unknown variant or format {unknown}; variants {VARIANTS}, formats {FORMATS}")
+    check_output_dir(cfg.output_dir)
     module, run_cfg = load_module(cfg.checkpoint)
     height = int(cfg.height if cfg.height is not None else run_cfg.resolution.height)
     width = int(cfg.width if cfg.width is not None else run_cfg.resolution.width)
     check_resolution(width, height, where="export height/width")
-    output_dir = Path(cfg.output_dir)
-    output_dir.mkdir(parents=True, exist_ok=True)
+    output_dir = create_output_dir(cfg.output_dir)
     generator = torch.Generator().manual_seed(0)
     example = torch.rand(1, 3, height, width, generator=generator)
     probes = torch.rand(int(cfg.check_batches), 3, height, width, generator=generator)
@@ -106,7 +108,7 @@ def _export_variants(cfg: DictConfig, module: Any, example: torch.Tensor, probes
         with torch.no_grad():
             expected = net(probes)
         if "onnx" in cfg.formats:
-            import onnxruntime
+            import onnxruntime  # optional: the dev extra, needed only for formats=[onnx]
 
             path = output_dir / f"superdepth_{variant}.onnx"
             # The legacy (TorchScript-based) exporter: the dynamo exporter needs onnxscript, not a dependency.
@@ -131,7 +133,8 @@ def _export_variants(cfg: DictConfig, module: Any, example: torch.Tensor, probes
 @report_user_errors("superdepth-export")
 def _hydra_main(cfg: DictConfig) -> None:
     quiet_known_warnings()
-    report = export(cfg)
+    with log_file(check_output_dir(cfg.output_dir) / LOG_FILE, wait_for_folder=True):
+        report = export(cfg)
     for path, errors in report["files"].items():
         print(f"{path}: max abs error {errors['max_abs']:.2e} (tolerance atol {report['atol']}, rtol {report['rtol']})")
 

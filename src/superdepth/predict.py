@@ -36,7 +36,6 @@ console and, once ``output_dir`` exists, to ``<output_dir>/predict.log``.
 
 from __future__ import annotations
 
-import contextlib
 import glob
 import logging
 import math
@@ -56,9 +55,13 @@ import torch
 import torch.nn.functional as F
 from omegaconf import DictConfig, OmegaConf
 from PIL import Image
+from rich.progress import Progress
 
+from superdepth import viz
+from superdepth.checkpoint import load_module, resolve_device
 from superdepth.config import CONF_DIR, quiet_known_warnings
 from superdepth.errors import ConfigError, DataError, SuperDepthError, report_user_errors
+from superdepth.output_folder import check_output_dir, create_output_dir, log_file
 
 __all__ = [
     "DisparityVideoWriter",
@@ -80,8 +83,6 @@ VIDEO_SUFFIXES = {".mp4", ".avi", ".mov", ".mkv", ".webm"}
 _AV_ERRORS = (av.error.FFmpegError, OSError)
 
 
-# The format of Hydra's default job log, kept for predict.log (which predict writes itself, see conf/predict.yaml).
-LOG_FORMAT = "[%(asctime)s][%(name)s][%(levelname)s] - %(message)s"
 LOG_FILE = "predict.log"
 
 _GLOB_MAGIC = re.compile(r"[*?[]")
@@ -197,21 +198,6 @@ def _check_frame_selection(every_n_frames: Any, max_frames: Any) -> None:
         raise ConfigError(f"max_frames={max_frames}: must be null or an integer >= 1")
 
 
-def _check_output_dir(value: Any) -> Path:
-    """``output_dir`` as a path, if it is a folder or can be created as one; creates nothing."""
-    path = Path(str(value)).expanduser()
-    if path.exists() and not path.is_dir():
-        raise ConfigError(f"output_dir={value}: exists and is not a folder")
-    ancestor = path
-    while not ancestor.exists() and ancestor != ancestor.parent:
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise ConfigError(f"output_dir={value}: cannot be created, {ancestor} is not a folder")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise ConfigError(f"output_dir={value}: cannot be created or written, {ancestor} is not writable")
-    return path
-
-
 def _check_config(cfg: DictConfig) -> dict[Path, Path]:
     """Refuse an invalid configuration with a :class:`ConfigError` naming the key, before any model is loaded
     or any file written; returns each input file's output prefix (:func:`output_prefixes`)."""
@@ -238,6 +224,7 @@ def _check_config(cfg: DictConfig) -> dict[Path, Path]:
     ):
         shown = OmegaConf.to_container(disp_range) if OmegaConf.is_list(disp_range) else disp_range
         raise ConfigError(f"disp_range={shown}: must be null or [lo, hi] with lo < hi (fractions of the width)")
+    # matplotlib adds ~0.2 s to the start-up of superdepth-predict (--help included)
     from matplotlib import colormaps
 
     if cfg.colormap not in colormaps:
@@ -250,7 +237,7 @@ def _check_config(cfg: DictConfig) -> dict[Path, Path]:
         cuda_count = torch.cuda.device_count() if torch.cuda.is_available() else 0
         if device.type == "cuda" and (device.index or 0) >= cuda_count:
             raise ConfigError(f"device={cfg.device}: no such CUDA device here ({cuda_count} available)")
-    output_dir = _check_output_dir(cfg.output_dir)
+    output_dir = check_output_dir(cfg.output_dir)
     spec = str(cfg.input)
     return output_prefixes(spec, collect_inputs(spec), output_dir)
 
@@ -379,6 +366,7 @@ def _open_input(path: Path, every_n_frames: int, max_frames: int | None) -> np.n
     A file with neither an image nor a video suffix (named explicitly, or matched by a glob) is tried as an
     image first, then as a video.
     """
+    # superdepth.data.kitti pulls in kornia (~0.3 s): kept off the start-up of superdepth-predict
     from superdepth.data.kitti.frames import read_rgb_image
 
     suffix = path.suffix.lower()
@@ -473,20 +461,6 @@ class _VideoOutputs:
         self._source, self._writer = None, None
 
 
-@contextlib.contextmanager
-def _log_file(path: Path) -> Iterator[None]:
-    """Copy the log records into ``path`` (appending) while the block runs, in Hydra's job-log format."""
-    handler = logging.FileHandler(path)
-    handler.setFormatter(logging.Formatter(LOG_FORMAT))
-    root = logging.getLogger()
-    root.addHandler(handler)
-    try:
-        yield
-    finally:
-        root.removeHandler(handler)
-        handler.close()
-
-
 def predict(cfg: DictConfig) -> dict[str, Any]:
     """Predict every input; returns ``{"written": [...], "failed": {path: reason}}``.
 
@@ -495,11 +469,6 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
     :class:`~superdepth.errors.SuperDepthError` and creates nothing. ``written`` lists every file written, each
     once: no two inputs share an output name (:func:`output_prefixes`).
     """
-    from rich.progress import Progress
-
-    from superdepth import viz
-    from superdepth.checkpoint import load_module, resolve_device
-
     prefixes = _check_config(cfg)
     every_n_frames, max_frames = cfg.every_n_frames, cfg.max_frames
     device = resolve_device(cfg.device)
@@ -511,16 +480,12 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
         calibration[1] = float(cfg.baseline_m)
     focal_given = cfg.focal_px is not None
     vmin, vmax = (None, None) if cfg.disp_range is None else (float(cfg.disp_range[0]), float(cfg.disp_range[1]))
-    output_dir = _check_output_dir(cfg.output_dir)
-    try:
-        output_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise ConfigError(f"output_dir={cfg.output_dir}: cannot create it ({error})") from error
+    output_dir = create_output_dir(cfg.output_dir)
     written: list[str] = []
     failed: dict[str, str] = {}
     predicted = 0
     videos = _VideoOutputs()
-    with _log_file(output_dir / LOG_FILE), Progress(disable=not cfg.progress_bar) as progress:
+    with log_file(output_dir / LOG_FILE), Progress(disable=not cfg.progress_bar) as progress:
         try:
             frames = _frames(prefixes, every_n_frames, max_frames, failed, progress)
             for batch in _batched(frames, int(cfg.batch_size)):

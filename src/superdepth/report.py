@@ -6,6 +6,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import torch
+from rich.console import Console
+from rich.table import Table
 
 __all__ = ["METRIC_KEYS", "constant_depth_baseline", "metrics_table_markdown", "print_run_summary"]
 
@@ -27,6 +29,7 @@ def constant_depth_baseline(datamodule: Any, metrics_cfg: Mapping[str, Any]) -> 
     caps), which favours the baseline: it is told the split's depth statistics. Runs in one process over
     the whole split (no metric sync), so call it on rank 0 only.
     """
+    # superdepth.metrics pulls in torchmetrics (~1.4 s): kept off the start-up of superdepth-eval
     from superdepth.metrics.depth import DepthMetrics, crop_mask
 
     min_depth = float(metrics_cfg.get("min_depth", 1e-3))
@@ -60,9 +63,6 @@ def metrics_table_markdown(rows: Mapping[str, Mapping[str, float]]) -> str:
 
 def print_run_summary(result: Mapping[str, Any], run_dir: Path) -> None:
     """One screen at the end of a run: metrics, where things were written, how to look at them."""
-    from rich.console import Console
-    from rich.table import Table
-
     console = Console()
     if not result.get("test"):
         console.print("no depth test: the data has no depth ground truth (odometry layout); score the pose net "

@@ -61,7 +61,7 @@ def hold_run_folder(run_dir: str | Path) -> Iterator[Path]:
     run_dir.mkdir(parents=True, exist_ok=True)
     lock_path = run_dir / LOCK_NAME
     try:
-        import fcntl
+        import fcntl  # POSIX only (the except below)
     except ImportError:  # Windows: no advisory locks; concurrent runs in one folder are the user's concern there
         yield run_dir
         return

@@ -31,6 +31,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from superdepth import __version__, viz
+from superdepth.checkpoint import CONFIG_KEY
 from superdepth.frozen_disparity_cache import FrozenDisparityCache
 from superdepth.geometry.camera import disparity_to_depth
 from superdepth.geometry.warp import autocast_disabled
@@ -304,8 +306,6 @@ class SuperDepthModule(pl.LightningModule):
         experiment = getattr(logger, "experiment", None)
         if experiment is None or not hasattr(experiment, "add_image") or not self.trainer.is_global_zero:
             return
-        from superdepth import viz
-
         with torch.no_grad():
             disparity0 = disparity[:1].detach().float()
             if disparity0.shape[-2:] != image.shape[-2:]:
@@ -333,7 +333,4 @@ class SuperDepthModule(pl.LightningModule):
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "epoch", "frequency": 1}}
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        from superdepth import __version__
-        from superdepth.checkpoint import CONFIG_KEY
-
         checkpoint[CONFIG_KEY] = {"config": getattr(self, "run_config", None), "version": __version__}

@@ -30,12 +30,26 @@ from pathlib import Path
 from typing import Any
 
 import hydra
+import lightning.pytorch as pl
+from hydra.core.hydra_config import HydraConfig
+from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint, RichProgressBar
+from lightning.pytorch.loggers import TensorBoardLogger
+from lightning.pytorch.utilities.exceptions import SIGTERMException
 from omegaconf import DictConfig
 
-from superdepth.checkpoint import CheckpointError, CorruptCheckpointError, load_checkpoint, saved_config
-from superdepth.checkpoint_io import choose_resume_checkpoint, remove_stale_partials
+from superdepth.callbacks import LastCheckpoint
+from superdepth.checkpoint import (
+    CheckpointError,
+    CorruptCheckpointError,
+    attach_config,
+    initialise_from_checkpoint,
+    load_checkpoint,
+    saved_config,
+)
+from superdepth.checkpoint_io import AtomicCheckpointIO, choose_resume_checkpoint, remove_stale_partials
 from superdepth.config import CONF_DIR, check_train_config, config_summary, quiet_known_warnings
 from superdepth.errors import ConfigError, report_user_errors
+from superdepth.report import constant_depth_baseline, print_run_summary
 from superdepth.run_folder import check_fresh_run_folder, hold_run_folder, is_global_rank_zero
 
 __all__ = ["main", "run"]
@@ -49,8 +63,6 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
     ``run_dir`` defaults to the Hydra run dir; pass it when calling with a config composed outside
     ``@hydra.main`` (tests, notebooks).
     """
-    from hydra.core.hydra_config import HydraConfig
-
     quiet_known_warnings()
     check_train_config(cfg)
     if run_dir is None:
@@ -72,16 +84,6 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
 
 
 def _fit_and_test(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
-    import lightning.pytorch as pl
-    from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint, RichProgressBar
-    from lightning.pytorch.loggers import TensorBoardLogger
-    from lightning.pytorch.utilities.exceptions import SIGTERMException
-
-    from superdepth.callbacks import LastCheckpoint
-    from superdepth.checkpoint import attach_config, initialise_from_checkpoint
-    from superdepth.checkpoint_io import AtomicCheckpointIO
-    from superdepth.report import constant_depth_baseline, print_run_summary
-
     ckpt_dir = run_dir / "checkpoints"
     started = time.perf_counter()
     # Before any data is read: a checkpoint to resume or start from must be whole and trusted.

@@ -11,7 +11,7 @@ __all__ = ["KittiDataModule", "collate_samples"]
 def __getattr__(name: str) -> Any:
     # Lazy, so that importing superdepth.data.synthetic or .kitti does not pull in Lightning.
     if name in __all__:
-        from superdepth.data import datamodule
+        from superdepth.data import datamodule  # lazy: datamodule imports Lightning
 
         return getattr(datamodule, name)
     raise AttributeError(f"module 'superdepth.data' has no attribute {name!r}")

@@ -54,6 +54,7 @@ from superdepth.data.kitti.frames import FLIP_MODES, README_HINT, StereoFrameDat
 from superdepth.data.kitti.odometry import KittiOdometryDataset
 from superdepth.data.kitti.raw import KittiRawDataset, require_root
 from superdepth.data.sampling import EpochSampler
+from superdepth.data.synthetic import ensure_world
 from superdepth.data.transforms import ColourAugmentation
 
 __all__ = ["KittiDataModule", "collate_samples", "seed_worker"]
@@ -216,8 +217,6 @@ class KittiDataModule(LightningDataModule):
     def prepare_data(self) -> None:
         """Render the synthetic world on first use (rank 0 only); for KITTI, check that the root exists."""
         if self.world is not None:
-            from superdepth.data.synthetic import ensure_world
-
             ensure_world(self.world_root, **self.world)
         require_root(self.root, f"KITTI {self.layout}")
 

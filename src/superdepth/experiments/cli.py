@@ -13,6 +13,7 @@ from typing import Any, Callable, Sequence
 from omegaconf import DictConfig, OmegaConf
 
 from superdepth.config import CONF_DIR
+from superdepth.experiments.runs import RunFailedError
 
 __all__ = [
     "add_common_arguments",
@@ -130,8 +131,6 @@ def run_driver(
 ) -> int:
     """The body of every driver's ``main``: parse, load ``conf/tables/<table>.yaml``, train or reuse and
     evaluate (``build(cfg, overrides, dry_run=, progress=)``), write the files, print the table; exit status."""
-    from superdepth.experiments.runs import RunFailedError
-
     add_common_arguments(parser)
     given = list(argv) if argv is not None else sys.argv[1:]
     args = parser.parse_args(given)

@@ -32,8 +32,13 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from hydra import compose, initialize_config_dir
+from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
+from superdepth.config import CONF_DIR
+from superdepth.evaluate_odometry import constant_velocity_note
 from superdepth.experiments.cli import (
     group_overrides,
     merge_overrides,
@@ -114,8 +119,6 @@ def world_overrides(overrides: Sequence[str]) -> list[str]:
 def _has_world(data: str) -> bool:
     """Whether ``conf/data/<data>.yaml`` is the synthetic world (its ``world`` is set); ``False`` if no such file
     (composing it then names the missing group)."""
-    from superdepth.config import CONF_DIR
-
     path = CONF_DIR / "data" / f"{data}.yaml"
     return path.is_file() and OmegaConf.load(path).get("world") is not None
 
@@ -135,12 +138,6 @@ def _flat_overrides(prefix: str, values: Mapping[str, Any]) -> list[str]:
 
 def _compose_data(config: str, overrides: Sequence[str], what: str) -> DictConfig:
     """The resolved ``data`` node of ``conf/<config>.yaml`` under ``overrides`` (errors name the stage)."""
-    from hydra import compose, initialize_config_dir
-    from hydra.errors import HydraException
-    from omegaconf.errors import OmegaConfBaseException
-
-    from superdepth.config import CONF_DIR
-
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             composed = compose(config, overrides=list(overrides))
@@ -288,8 +285,6 @@ def _roles_text(evaluation: Mapping[str, Any], role: str) -> str:
 def odometry_notes(result: Mapping[str, Any], cfg: DictConfig, command: str, wall_time_s: float) -> list[str]:
     """The notes under Table 2: the protocol (the data of each stage, the roles, no scale alignment), the
     constant-velocity baseline, the training time."""
-    from superdepth.evaluate_odometry import constant_velocity_note
-
     evaluation, protocol, pose = result["evaluation"], result["protocol"], result["pose"]
     segments = evaluation["protocol"]
     return [

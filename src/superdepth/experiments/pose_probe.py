@@ -45,6 +45,20 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import torch
 import torch.nn.functional as F
+from torch.utils.data import DataLoader
+
+from superdepth.checkpoint import CheckpointError, load_module
+from superdepth.data.datamodule import collate_samples
+from superdepth.data.kitti.raw import KittiRawDataset
+from superdepth.data.transforms import ColourAugmentation, mirror_sample
+from superdepth.evaluate_odometry import mean_motion
+from superdepth.experiments.cli import configure_logging
+from superdepth.geometry.camera import disparity_to_depth
+from superdepth.geometry.pose import chain_relative_poses, invert_pose, matrix_to_log_quaternion
+from superdepth.losses.objectives import MultiViewLoss
+from superdepth.metrics.odometry import KITTI_SEGMENT_LENGTHS, kitti_odometry_errors
+from superdepth.networks.posenet import PoseNet
+from superdepth.system import NonFiniteLossError
 
 __all__ = [
     "SKY_DEPTH_M",
@@ -261,8 +275,6 @@ def load_stereo_module(path: str | Path) -> Any:
     Only through :func:`superdepth.checkpoint.load_module`, which reads the file as data (``weights_only``) and
     refuses anything else with a :class:`~superdepth.checkpoint.CheckpointError`.
     """
-    from superdepth.checkpoint import CheckpointError, load_module
-
     module, _ = load_module(path, map_location="cpu")
     if not callable(getattr(module, "predict_disparity", None)):
         raise CheckpointError(f"checkpoint {path}: its model has no predict_disparity; give a stereo checkpoint")
@@ -277,8 +289,6 @@ def stereo_depth(module: Any, image: torch.Tensor, K: torch.Tensor, baseline: to
     stage does (``SuperDepthModule._pose_loss``); ``K`` ``(B, 3, 3)`` is at ``(H, W)``, ``baseline`` ``(B,)``
     metres.
     """
-    from superdepth.geometry.camera import disparity_to_depth
-
     height, width = image.shape[-2:]
     with torch.no_grad():
         disparity = module.predict_disparity(image).float()
@@ -324,11 +334,6 @@ def load_triplets(raw_root: str | Path, folder: str, width: int, height: int, st
     world's dense ground truth (:func:`reduce_depth`) when ``stereo`` is ``None``, else the stereo module's
     (:func:`stereo_depth`).
     """
-    from torch.utils.data import DataLoader
-
-    from superdepth.data.datamodule import collate_samples
-    from superdepth.data.kitti.raw import KittiRawDataset
-
     raw_root = Path(raw_root)
     targets = _frames(raw_root, folder)[1:-1]
     parts: dict[str, list[torch.Tensor]] = {k: [] for k in ("image", "context", "K", "context_pose", "depth")}
@@ -371,8 +376,6 @@ def training_batch(data: Triplets, index: torch.Tensor, generator: torch.Generat
     of the two context frames (the pose net then sees the drive backwards; the loss pairs each context frame
     with its own predicted motion, so nothing else changes).
     """
-    from superdepth.data.transforms import mirror_sample
-
     batch = {
         "image": data.image[index].float().div_(255.0),
         "context": data.context[index].float().div_(255.0),
@@ -415,9 +418,6 @@ def predict_motions(net: torch.nn.Module, data: Triplets) -> torch.Tensor:
 
 def _trajectory_scores(forward: torch.Tensor, true_forward: torch.Tensor) -> dict[str, Any]:
     """Devkit t_rel / r_rel of the trajectory chained from ``(S, 4, 4)`` motions ``T_t_to_t+1`` of one drive."""
-    from superdepth.geometry.pose import chain_relative_poses, invert_pose
-    from superdepth.metrics.odometry import KITTI_SEGMENT_LENGTHS, kitti_odometry_errors
-
     # chain_relative_poses takes inv(P_t) @ P_{t+1}, camera t+1 to camera t: the inverse of T_t_to_t+1.
     predicted = chain_relative_poses(invert_pose(forward)).numpy()
     truth = chain_relative_poses(invert_pose(true_forward)).numpy()
@@ -438,8 +438,6 @@ def motion_scores(forward: torch.Tensor, data: Triplets) -> dict[str, Any]:
     ``num_segments``; the trajectory of frames 1 .. N-1, the targets' forward motions chained, in camera 2's
     frame) and ``t_rel`` / ``r_rel``, the unweighted means over the drives that had a segment (``None`` if none).
     """
-    from superdepth.geometry.pose import invert_pose, matrix_to_log_quaternion
-
     forward = forward.double()
     true = data.context_pose[:, 1].double()
     t_err = (forward[:, :3, 3] - true[:, :3, 3]).norm(dim=-1)
@@ -465,9 +463,6 @@ def constant_velocity_scores(train: Triplets, others: dict[str, Triplets]) -> di
     Unlike ``superdepth-eval task=odometry`` (camera 0's poses files, every step of the train sequences), the
     motion is camera 2's over the train triplets' steps, the frame and steps the probe scores in.
     """
-    from superdepth.evaluate_odometry import mean_motion
-    from superdepth.geometry.pose import invert_pose, matrix_to_log_quaternion
-
     relative = invert_pose(train.context_pose[:, 1].double())  # camera t+1 to camera t
     motion = torch.from_numpy(mean_motion(relative.numpy()))
     forward = invert_pose(motion)
@@ -510,11 +505,6 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> dict[str
         superdepth.checkpoint.CheckpointError: ``--depth`` is not a readable superdepth checkpoint.
         superdepth.system.NonFiniteLossError: the loss became NaN / infinite (the step is named).
     """
-    from superdepth.data.transforms import ColourAugmentation
-    from superdepth.losses.objectives import MultiViewLoss
-    from superdepth.networks.posenet import PoseNet
-    from superdepth.system import NonFiniteLossError
-
     started = time.perf_counter()
     width, height = args.resolution
     if args.test in args.train:
@@ -615,10 +605,6 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> dict[str
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``experiments/pose_probe.py``; returns the exit status."""
-    from superdepth.checkpoint import CheckpointError
-    from superdepth.experiments.cli import configure_logging
-    from superdepth.system import NonFiniteLossError
-
     args = build_parser().parse_args(argv)
     configure_logging()
     try:

@@ -74,10 +74,10 @@ def sweep_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, pro
 
 def plot_relative_change(rows: Sequence[dict[str, Any]], path: str | Path, title: str) -> None:
     """The paper's Fig. 3: relative change (%) of each metric against the lowest resolution."""
-    import matplotlib
+    import matplotlib  # here with the Agg switch: importing this module must not change the backend
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after matplotlib.use("Agg")
 
     columns = {c.key: c for c in DEPTH_COLUMNS}
     change = relative_change(rows)

@@ -14,6 +14,7 @@ common (the 256x96 baseline is both), and a smoke run with ``trainer.max_steps=5
 from __future__ import annotations
 
 import hashlib
+import importlib
 import json
 import logging
 import os
@@ -23,7 +24,10 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from hydra import compose, initialize_config_dir
+
 from superdepth.checkpoint_io import LAST_NAME, PREVIOUS_NAME
+from superdepth.config import CONF_DIR
 
 __all__ = [
     "RUN_SPEC_FILE",
@@ -173,12 +177,6 @@ def evaluate_run(
     evaluation data of the odometry table (``data=synthetic_odometry``, ``data.world.odometry_frames=300``);
     recorded in the result file as ``overrides`` when there are any.
     """
-    import importlib
-
-    from hydra import compose, initialize_config_dir
-
-    from superdepth.config import CONF_DIR
-
     output_dir = evaluation_dir(run_dir, task)
     _, result_name, function = _EVALUATIONS[task]
     result_path = output_dir / result_name

@@ -65,10 +65,12 @@ def preview_poses(spec: WorldSpec, drive: int, frame: int) -> np.ndarray:
 def make_preview(out: Path, drive: int, frame: int, seed: int = 0, *,
                  odometry_drives: int = DEFAULT_ODOMETRY_DRIVES,
                  odometry_frames: int = DEFAULT_ODOMETRY_FRAMES) -> Path:
+    # Here, not at the top: importing this module must not switch matplotlib's backend, and pyplot costs
+    # ~0.4 s, which only the preview image needs.
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after matplotlib.use("Agg")
 
     spec = preview_spec(seed, odometry_drives, odometry_frames)
     rig = make_rig(spec.width, spec.height)

@@ -23,11 +23,13 @@ from __future__ import annotations
 
 import contextlib
 import json
+import multiprocessing
 import shutil
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
 
 from superdepth.errors import SuperDepthError
 
@@ -356,8 +358,6 @@ def _render_all(root: Path, spec: WorldSpec, workers: int, progress: bool) -> No
             for task in tasks:
                 advance(_render_task(task))
         else:
-            import multiprocessing
-
             method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
             with multiprocessing.get_context(method).Pool(min(workers, len(tasks))) as pool:
                 for done in pool.imap_unordered(_render_task, tasks):
@@ -509,8 +509,6 @@ class _Progress:
     def __enter__(self):
         if not self.enabled:
             return lambda n=1: None
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
-
         self.bar = Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
                             TimeElapsedColumn(), TimeRemainingColumn())
         self.bar.__enter__()
@@ -526,7 +524,7 @@ class _Progress:
 def _exclusive(lock_path: Path):
     """Hold an exclusive advisory lock on lock_path (a no-op where fcntl does not exist)."""
     try:
-        import fcntl
+        import fcntl  # POSIX only (the except below)
     except ImportError:  # Windows: no advisory locks; concurrent calls are the caller's concern there
         yield
         return
