@@ -29,14 +29,12 @@ class FrozenDisparityCache:
             cache. Once full, new keys are not stored (their batches are recomputed), nothing is evicted.
     """
 
-    def __init__(self, budget_mb: float) -> None:
+    def __init__(self, budget_mb: float, key: str = "budget_mb") -> None:
         if isinstance(budget_mb, bool) or not isinstance(budget_mb, (int, float)) or not budget_mb >= 0:
-            raise ValueError(f"budget_mb must be a number >= 0, got {budget_mb!r}")
+            raise ValueError(f"{key} must be a number of MiB >= 0, got {budget_mb!r}")
         self.budget_bytes = int(float(budget_mb) * 2**20)
         self._entries: dict[tuple[int, bool], torch.Tensor] = {}
         self.used_bytes = 0
-        self.hits = 0
-        self.misses = 0
 
     @property
     def enabled(self) -> bool:
@@ -54,11 +52,7 @@ class FrozenDisparityCache:
 
     def lookup(self, keys: Sequence[tuple[int, bool]]) -> list[torch.Tensor | None]:
         """The cached float32 disparity of each key (host memory), ``None`` where it is not cached."""
-        entries = [self._entries.get(key) for key in keys] if self.enabled else [None] * len(keys)
-        found = sum(e is not None for e in entries)
-        self.hits += found
-        self.misses += len(keys) - found
-        return entries
+        return [self._entries.get(key) for key in keys] if self.enabled else [None] * len(keys)
 
     def store(self, keys: Sequence[tuple[int, bool]], disparity: torch.Tensor) -> None:
         """Keep ``disparity`` (B, ...) row by row under ``keys`` (B of them) while the budget allows."""

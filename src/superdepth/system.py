@@ -123,11 +123,10 @@ class SuperDepthModule(pl.LightningModule):
         self.freeze_depth = bool(freeze_depth)
         if self.freeze_depth:
             self.depth_net.requires_grad_(False)
-        budget = frozen_disparity_cache_mb
-        if isinstance(budget, bool) or not isinstance(budget, (int, float)) or not budget >= 0:
-            raise ValueError(f"model.frozen_disparity_cache_mb must be a number of MiB >= 0, got {budget!r}")
         # Not module state: rebuilt from the frozen net in every fit, never saved with the weights.
-        self.frozen_disparity_cache = FrozenDisparityCache(budget if self.freeze_depth else 0)
+        self.frozen_disparity_cache = FrozenDisparityCache(frozen_disparity_cache_mb, key="model.frozen_disparity_cache_mb")
+        if not self.freeze_depth:
+            self.frozen_disparity_cache = FrozenDisparityCache(0)
         # The training calibration (focal length / image width, baseline in metres), recorded from the first
         # training batch and saved with the weights, so a checkpoint alone turns disparity into metric depth.
         self.register_buffer("calibration", torch.zeros(2))
