@@ -68,3 +68,6 @@ augment:
     colour: [0.8, 1.2]
 seed: 0
 validate: true
+# Decoded, resized training / validation views kept per loading process, MiB (each loader worker its own;
+# persistent workers keep them across epochs); 0: decode every image each time. Samples are identical either way.
+view_cache_mb: 0

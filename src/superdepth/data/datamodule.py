@@ -122,6 +122,9 @@ class KittiDataModule(LightningDataModule):
         world_root: where the synthetic world lives.
         seed: base seed of the loader generators (offset by the global rank).
         validate: check every referenced file when the datasets are built.
+        view_cache_mb: training and validation datasets keep up to this many MiB of decoded, resized views in each
+            loading process (every loader worker holds its own; they last across epochs with persistent workers).
+            0 decodes every image each time. The samples are identical either way.
     """
 
     def __init__(
@@ -155,6 +158,7 @@ class KittiDataModule(LightningDataModule):
         world_root: str | Path | None = None,
         seed: int = 0,
         validate: bool = True,
+        view_cache_mb: float = 0,
     ):
         super().__init__()
         if layout not in LAYOUTS:
@@ -205,6 +209,15 @@ class KittiDataModule(LightningDataModule):
         self.world_root = Path(world_root).expanduser() if world_root is not None else None
         self.seed = int(seed)
         self.validate = bool(validate)
+        if isinstance(view_cache_mb, bool) or not isinstance(view_cache_mb, (int, float)) or not view_cache_mb >= 0:
+            raise ValueError(f"data.view_cache_mb must be a number of MiB >= 0, got {view_cache_mb!r}")
+        self.view_cache_mb = float(view_cache_mb)
+        if self.view_cache_mb > 0 and self.num_workers > 0 and not self.persistent_workers:
+            log.warning(
+                "data.view_cache_mb=%g with data.persistent_workers=false: every epoch starts new loader workers "
+                "with empty caches, so the cache saves nothing across epochs",
+                self.view_cache_mb,
+            )
         self.datasets: dict[str, Dataset] = {}
         self._resume_batches = 0
 
@@ -255,6 +268,7 @@ class KittiDataModule(LightningDataModule):
             flip_probability=self.flip_probability if training else 0.0,
             flip_mode=self.flip_mode,
             validate=self.validate,
+            view_cache_mb=self.view_cache_mb if stage in ("train", "val") else 0,
         )
         if self.layout == "odometry":
             options.pop("gt")

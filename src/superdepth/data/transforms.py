@@ -26,19 +26,44 @@ __all__ = [
     "ColourAugmentation",
     "flip_with_swap",
     "image_to_tensor",
+    "image_to_uint8",
     "mirror_sample",
     "resize_image",
+    "resize_view",
     "swap_stereo",
+    "uint8_to_float",
 ]
 
 IMAGE_KEYS = ("image", "stereo", "context", "context_stereo")
 SWAP_PAIRS = (("image", "stereo"), ("context", "context_stereo"))
 
 
+def image_to_uint8(image: Image.Image) -> torch.Tensor:
+    """``(3, H, W)`` uint8 from an RGB PIL image."""
+    array = np.asarray(image.convert("RGB"), dtype=np.uint8)
+    return torch.from_numpy(array.copy()).permute(2, 0, 1).contiguous()
+
+
 def image_to_tensor(image: Image.Image) -> torch.Tensor:
     """``(3, H, W)`` float32 in [0, 1] from an RGB PIL image."""
-    array = np.asarray(image.convert("RGB"), dtype=np.uint8)
-    return torch.from_numpy(array.copy()).permute(2, 0, 1).float().div_(255.0)
+    return uint8_to_float(image_to_uint8(image))
+
+
+def uint8_to_float(view: torch.Tensor) -> torch.Tensor:
+    """``(..., H, W)`` uint8 -> float32 in [0, 1] (``value / 255``), as every image of a sample is made."""
+    return view.float().div_(255.0)
+
+
+def resize_view(image: Image.Image, K: np.ndarray, width: int, height: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`resize_image` with the image kept as ``(3, height, width)`` uint8 (what a view cache holds)."""
+    if width <= 0 or height <= 0:
+        raise ValueError(f"width and height must be positive, got {width} x {height}")
+    scale_x = width / image.width
+    scale_y = height / image.height
+    if image.size != (width, height):
+        image = image.resize((width, height), resample=Image.BILINEAR)
+    K_new = scale_intrinsics(torch.as_tensor(K, dtype=torch.float64).reshape(1, 3, 3), scale_x, scale_y)[0]
+    return image_to_uint8(image), K_new.float()
 
 
 def resize_image(image: Image.Image, K: np.ndarray, width: int, height: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -57,14 +82,8 @@ def resize_image(image: Image.Image, K: np.ndarray, width: int, height: int) -> 
     Returns:
         ``(3, height, width)`` float32 image in [0, 1] and ``(3, 3)`` float32 intrinsics at the new size.
     """
-    if width <= 0 or height <= 0:
-        raise ValueError(f"width and height must be positive, got {width} x {height}")
-    scale_x = width / image.width
-    scale_y = height / image.height
-    if image.size != (width, height):
-        image = image.resize((width, height), resample=Image.BILINEAR)
-    K_new = scale_intrinsics(torch.as_tensor(K, dtype=torch.float64).reshape(1, 3, 3), scale_x, scale_y)[0]
-    return image_to_tensor(image), K_new.float()
+    view, K_new = resize_view(image, K, width, height)
+    return uint8_to_float(view), K_new
 
 
 def _translation(offset: torch.Tensor) -> torch.Tensor:

@@ -22,7 +22,8 @@ from torch.utils.data import Dataset
 
 from superdepth.data.kitti.gt_npz import count_gt_npz, read_gt_npz_item
 from superdepth.data.kitti.splits import MissingFilesError, SplitEntry, check_files_exist, check_inside_root
-from superdepth.data.transforms import flip_with_swap, mirror_sample, resize_image
+from superdepth.data.transforms import flip_with_swap, mirror_sample, resize_view, uint8_to_float
+from superdepth.data.view_cache import ViewCache
 from superdepth.errors import DataError
 
 __all__ = ["DirectoryCache", "FrameLayout", "StereoFrameDataset", "read_rgb_image"]
@@ -181,6 +182,8 @@ class StereoFrameDataset(Dataset):
             the target's left. ``"mirror"`` is for the temporal loss alone (the pose stage with a frozen depth
             net): it needs no partner images of the context frames, two images fewer per triplet to decode.
         validate: check every referenced file up front (one error listing all missing ones).
+        view_cache_mb: keep up to this many MiB of decoded, resized views in each loading process
+            (:class:`~superdepth.data.view_cache.ViewCache`; 0: decode every time). Identical samples either way.
     """
 
     def __init__(
@@ -199,6 +202,7 @@ class StereoFrameDataset(Dataset):
         flip_probability: float = 0.0,
         flip_mode: str = "swap",
         validate: bool = True,
+        view_cache_mb: float = 0,
     ):
         if edge_policy not in EDGE_POLICIES:
             raise ValueError(f"edge_policy must be one of {EDGE_POLICIES}, got {edge_policy!r}")
@@ -225,6 +229,10 @@ class StereoFrameDataset(Dataset):
         self.gt_source, self.gt_npz = self._parse_gt(gt)
         self.vel_depth = bool(vel_depth)
         self._cache = DirectoryCache()
+        self._views = ViewCache(view_cache_mb, key="data.view_cache_mb")
+        # K at the training size by (folder, camera, the raw K it was scaled from): the partner view is loaded
+        # with the target's K_raw, whose scaled K must not be served to that camera as a target.
+        self._scaled_K: dict[tuple[str, int, bytes], torch.Tensor] = {}
         self._gt_file = None  # opened lazily per worker process
         self._gt_file_pid = None
 
@@ -338,17 +346,24 @@ class StereoFrameDataset(Dataset):
         return len(self.samples)
 
     def _load_view(self, folder: str, camera: int, frame: int, K_raw: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-        path = self._image_path(folder, camera, frame)
-        image = read_rgb_image(path)
-        expected, source = self.layout.image_size(folder, camera)
-        if image.size != expected:
-            # A rectified calibration holds at its own image size only: scaling K from that size to the training
-            # size would give this image a wrong focal length (an 80x24 image in a 160x48 drive: twice the focal).
-            raise DataError(
-                f"{path}: image is {image.width}x{image.height} px, but {source} is {expected[0]}x{expected[1]} px; "
-                "every image of a drive must have its calibration's size"
-            )
-        return resize_image(image, K_raw, self.width, self.height)
+        """``(3, H, W)`` float32 view in [0, 1] at the training size and ``(3, 3)`` K at that size."""
+        key, K_key = (folder, camera, frame), (folder, camera, np.asarray(K_raw, dtype=np.float64).tobytes())
+        view, K = self._views.get(key), self._scaled_K.get(K_key)
+        if view is None or K is None:
+            path = self._image_path(folder, camera, frame)
+            image = read_rgb_image(path)
+            expected, source = self.layout.image_size(folder, camera)
+            if image.size != expected:
+                # A rectified calibration holds at its own image size only: scaling K from that size to the training
+                # size would give this image a wrong focal length (an 80x24 image in a 160x48 drive: twice the focal).
+                raise DataError(
+                    f"{path}: image is {image.width}x{image.height} px, but {source} is {expected[0]}x{expected[1]} px; "
+                    "every image of a drive must have its calibration's size"
+                )
+            view, K = resize_view(image, K_raw, self.width, self.height)
+            self._views.put(key, view)
+            self._scaled_K[K_key] = K
+        return uint8_to_float(view), K.clone()
 
     def _gt_depth(self, sample: _Sample) -> np.ndarray:
         entry = sample.entry
