@@ -69,16 +69,19 @@ def train_pose_one_step(root: Path, odometry_frames: int = 6) -> Path:
 
     It trains on the world's raw layout (whose splits carry depth ground truth for validation and test); the
     world's ``odometry/`` folder then holds the same drives as odometry sequences for ``task=odometry``."""
-    return _train(root, [
-        "experiment=paper_pose",
-        "init_from=null",
-        "data=synthetic",
-        "trainer=cpu",
-        *tiny_world_overrides(root / "world"),
-        "data.world.odometry=true",
-        f"data.world.odometry_frames={odometry_frames}",
-        *ONE_STEP,
-    ])
+    return _train(
+        root,
+        [
+            "experiment=paper_pose",
+            "init_from=null",
+            "data=synthetic",
+            "trainer=cpu",
+            *tiny_world_overrides(root / "world"),
+            "data.world.odometry=true",
+            f"data.world.odometry_frames={odometry_frames}",
+            *ONE_STEP,
+        ],
+    )
 
 
 def code_payload(marker: Path) -> dict:
@@ -89,9 +92,15 @@ def code_payload(marker: Path) -> dict:
 # Where a payload can hide in a checkpoint's stored config, and the key path the refusal must name.
 PAYLOAD_PLACES = {
     "nested": ("model.stereo_loss.alpha", lambda cfg, node: cfg["model"]["stereo_loss"].__setitem__("alpha", node)),
-    "in a list": ("model.metrics.extra[1]", lambda cfg, node: cfg["model"].setdefault("metrics", {}).__setitem__("extra", [1, node])),
+    "in a list": (
+        "model.metrics.extra[1]",
+        lambda cfg, node: cfg["model"].setdefault("metrics", {}).__setitem__("extra", [1, node]),
+    ),
     "via _args_": ("model._args_[0]", lambda cfg, node: cfg["model"].__setitem__("_args_", [node])),
-    "via _partial_": ("model.optimizer.lr", lambda cfg, node: cfg["model"]["optimizer"].__setitem__("lr", {**node, "_partial_": True})),
+    "via _partial_": (
+        "model.optimizer.lr",
+        lambda cfg, node: cfg["model"]["optimizer"].__setitem__("lr", {**node, "_partial_": True}),
+    ),
     "in the data config": ("data.root", lambda cfg, node: cfg["data"].__setitem__("root", node)),
 }
 
@@ -105,4 +114,3 @@ def write_config_payload_checkpoint(real: Path, path: Path, place: str) -> tuple
     put(checkpoint["superdepth"]["config"], code_payload(marker))
     torch.save(checkpoint, path)
     return marker, key_path + "._target_"
-

@@ -159,7 +159,9 @@ def test_split_entries_outside_the_data_root_are_refused(tmp_path):
     from superdepth.data.kitti.splits import SplitEntry, check_inside_root
 
     escaping = SplitEntry(folder="x", frame=0, side="l", split_file=linked, line_number=3)
-    with pytest.raises(DataError, match=r"inside the data root .*linked\.txt: line 3: folder 'x' resolves to .*outside"):
+    with pytest.raises(
+        DataError, match=r"inside the data root .*linked\.txt: line 3: folder 'x' resolves to .*outside"
+    ):
         check_inside_root([escaping], root, lambda entry: root / ".." / "outside")
     # A symlinked root is fine.
     os.symlink(root, tmp_path / "root_link")

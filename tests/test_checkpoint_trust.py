@@ -20,7 +20,13 @@ from superdepth.trusted_targets import (
     check_trusted_config,
 )
 
-from run_helpers import PAYLOAD_PLACES, code_payload, tiny_world_overrides, train_one_step, write_config_payload_checkpoint
+from run_helpers import (
+    PAYLOAD_PLACES,
+    code_payload,
+    tiny_world_overrides,
+    train_one_step,
+    write_config_payload_checkpoint,
+)
 
 
 @pytest.fixture(scope="module")
@@ -38,22 +44,38 @@ def _predict(checkpoint: Path, tmp: Path) -> None:
 
     image = tmp / "frame.png"
     Image.fromarray(np.zeros((64, 128, 3), np.uint8)).save(image)
-    predict(_compose("predict", [f"checkpoint={checkpoint}", f"input={image}", f"output_dir={tmp / 'out'}",
-                                 "progress_bar=false"]))
+    predict(
+        _compose(
+            "predict", [f"checkpoint={checkpoint}", f"input={image}", f"output_dir={tmp / 'out'}", "progress_bar=false"]
+        )
+    )
 
 
 def _evaluate(checkpoint: Path, tmp: Path) -> None:
     from superdepth.evaluate import evaluate_depth
 
-    evaluate_depth(_compose("eval", [f"checkpoint={checkpoint}", f"output_dir={tmp / 'out'}", "progress_bar=false",
-                                     "num_workers=0"]))
+    evaluate_depth(
+        _compose(
+            "eval", [f"checkpoint={checkpoint}", f"output_dir={tmp / 'out'}", "progress_bar=false", "num_workers=0"]
+        )
+    )
 
 
 def _evaluate_odometry(checkpoint: Path, tmp: Path) -> None:
     from superdepth.evaluate_odometry import evaluate_odometry
 
-    evaluate_odometry(_compose("eval", ["task=odometry", f"checkpoint={checkpoint}", f"output_dir={tmp / 'out'}",
-                                        "progress_bar=false", "num_workers=0"]))
+    evaluate_odometry(
+        _compose(
+            "eval",
+            [
+                "task=odometry",
+                f"checkpoint={checkpoint}",
+                f"output_dir={tmp / 'out'}",
+                "progress_bar=false",
+                "num_workers=0",
+            ],
+        )
+    )
 
 
 def _export(checkpoint: Path, tmp: Path) -> None:
@@ -66,9 +88,15 @@ def _train_with(key: str):
     def train(checkpoint: Path, tmp: Path) -> None:
         from superdepth.train import run
 
-        overrides = [*tiny_world_overrides(tmp / "world"), "resolution=128x64", "trainer.max_steps=1",
-                     "progress_bar=false", "report_baseline=false", "model.depth_net.width_multiplier=0.25",
-                     f"{key}={checkpoint}"]
+        overrides = [
+            *tiny_world_overrides(tmp / "world"),
+            "resolution=128x64",
+            "trainer.max_steps=1",
+            "progress_bar=false",
+            "report_baseline=false",
+            "model.depth_net.width_multiplier=0.25",
+            f"{key}={checkpoint}",
+        ]
         run(_compose("train", overrides), run_dir=tmp / "run")
 
     return train
@@ -125,9 +153,14 @@ def test_every_target_in_the_configs_is_trusted():
     ("config", "key_path"),
     [
         ({"a": {"b": [0, {"c": code_payload(Path("x"))}]}}, "a.b[1].c._target_"),
-        ({"_target_": "superdepth.networks.posenet.PoseNet", "_args_": [code_payload(Path("x"))]}, "_args_[0]._target_"),
-        ({"opt": {"_target_": "torch.optim.Adam", "_partial_": True, "betas": [code_payload(Path("x"))]}},
-         "opt.betas[0]._target_"),
+        (
+            {"_target_": "superdepth.networks.posenet.PoseNet", "_args_": [code_payload(Path("x"))]},
+            "_args_[0]._target_",
+        ),
+        (
+            {"opt": {"_target_": "torch.optim.Adam", "_partial_": True, "betas": [code_payload(Path("x"))]}},
+            "opt.betas[0]._target_",
+        ),
         ({"a": {"_target_": 42}}, "a._target_"),
         ({"a": {"_partial_": {"_target_": "os.system"}}}, "a._partial_"),
         ({"a": "${oc.env:HOME}"}, "a"),
@@ -141,8 +174,13 @@ def test_check_names_the_key_path_of_the_first_offence(config, key_path):
 
 
 def test_trusted_configs_and_user_trusted_classes_pass(monkeypatch):
-    check_trusted_config({"m": {"_target_": "superdepth.networks.posenet.PoseNet", "num_context": 2},
-                          "o": {"_target_": "torch.optim.AdamW", "_partial_": True, "lr": 1e-4}}, "f")
+    check_trusted_config(
+        {
+            "m": {"_target_": "superdepth.networks.posenet.PoseNet", "num_context": 2},
+            "o": {"_target_": "torch.optim.AdamW", "_partial_": True, "lr": 1e-4},
+        },
+        "f",
+    )
     with pytest.raises(UntrustedConfigError):
         check_trusted_config({"m": {"_target_": "my_lab.nets.MyNet"}}, "f")
     monkeypatch.setenv(TRUSTED_TARGETS_ENV, "my_lab.nets.MyNet, my_lab.nets.Other")

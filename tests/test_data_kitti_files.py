@@ -42,7 +42,9 @@ def test_raw_calibration_of_real_kitti_text(tmp_path):
     calib = read_raw_calibration(_kitti_date(tmp_path))
     K = calib.intrinsics(2)
     # P_rect is 1-based as the standard tools read it (their round(u) - 1); K is 0-based: principal point - 1.
-    assert K[0, 0] == pytest.approx(721.5377) and K[0, 2] == pytest.approx(608.5593) and K[1, 2] == pytest.approx(171.854)
+    assert (
+        K[0, 0] == pytest.approx(721.5377) and K[0, 2] == pytest.approx(608.5593) and K[1, 2] == pytest.approx(171.854)
+    )
     # Baseline from the projection matrices, t = K_P^-1 P[:, 3] (the z term moves it by 1.4e-5 m here):
     # 0.5327 m for this date, not the nominal 0.54. The pixel convention does not change it.
     K_P = np.array([[721.5377, 0, 609.5593], [0, 721.5377, 172.854], [0, 0, 1.0]])
@@ -89,7 +91,11 @@ def test_split_formats(tmp_path):
         tmp_path / "raw.txt", [f"{DRIVE} 0000000473 r", "", f"{DRIVE} 12 l", "2011_09_26/2011_09_26_drive_0002_sync 5"]
     )
     entries = read_split_file(raw)
-    assert [(e.frame, e.side, e.camera, e.line_number) for e in entries] == [(473, "r", 3, 1), (12, "l", 2, 3), (5, "l", 2, 4)]
+    assert [(e.frame, e.side, e.camera, e.line_number) for e in entries] == [
+        (473, "r", 3, 1),
+        (12, "l", 2, 3),
+        (5, "l", 2, 4),
+    ]
     assert entries[0].date == "2011_09_26" and entries[0].folder == DRIVE
     godard = write_split(
         tmp_path / "godard.txt",
@@ -121,7 +127,11 @@ def test_split_validation_reports_all_missing_files_with_lines(tmp_path):
         KittiRawDataset(root, split, height=8, width=24)
     message = str(info.value)
     assert "line 2: " in message and "image_03/data/0000000001.png" in message
-    assert "line 3: " in message and "image_02/data/0000000007.png" in message and "image_03/data/0000000007.png" in message
+    assert (
+        "line 3: " in message
+        and "image_02/data/0000000007.png" in message
+        and "image_03/data/0000000007.png" in message
+    )
     assert "lines 4-5: folder" in message and "drive_0099_sync" in message
     assert "line 1:" not in message
     assert "Using KITTI" in message
@@ -132,7 +142,9 @@ def test_corrupt_image_names_the_file(tmp_path):
     root = write_raw_tree(tmp_path / "raw", {DRIVE: 2})
     corrupt = root / DRIVE / "image_02" / "data" / "0000000001.png"
     corrupt.write_bytes(b"\x89PNG\r\n\x1a\n not really a png")
-    dataset = KittiRawDataset(root, write_split(tmp_path / "s.txt", [f"{DRIVE} 0 l", f"{DRIVE} 1 l"]), height=8, width=24)
+    dataset = KittiRawDataset(
+        root, write_split(tmp_path / "s.txt", [f"{DRIVE} 0 l", f"{DRIVE} 1 l"]), height=8, width=24
+    )
     dataset[0]
     with pytest.raises(OSError, match="0000000001.png"):
         dataset[1]

@@ -50,9 +50,10 @@ def test_raw_sample_keys_shapes_and_context_poses(raw_root, tmp_path):
 
 def test_oxts_pose_known_answers():
     scale = np.cos(np.deg2rad(49.0))
-    north = oxts_to_pose(np.array([49.0 + 1e-5, 8.4, 100.0, 0, 0, 0]), scale)[:3, 3] - oxts_to_pose(
-        np.array([49.0, 8.4, 100.0, 0, 0, 0]), scale
-    )[:3, 3]
+    north = (
+        oxts_to_pose(np.array([49.0 + 1e-5, 8.4, 100.0, 0, 0, 0]), scale)[:3, 3]
+        - oxts_to_pose(np.array([49.0, 8.4, 100.0, 0, 0, 0]), scale)[:3, 3]
+    )
     # 1e-5 degrees of latitude is 1.113 m north.
     np.testing.assert_allclose(north, [0.0, 1.1132, 0.0], atol=2e-4)
     facing_north = oxts_to_pose(np.array([49.0, 8.4, 100.0, 0, 0, np.pi / 2]), scale)
@@ -87,8 +88,9 @@ def test_edge_policy_drop_logs_and_clamp_keeps(raw_root, tmp_path, caplog):
 
 def test_jpeg_images_are_read(tmp_path):
     root = write_raw_tree(tmp_path / "raw", {DRIVE_A: 2}, extension="jpg", oxts=False)
-    dataset = KittiRawDataset(root, write_split(tmp_path / "s.txt", [f"{DRIVE_A} 1 l"]), height=H, width=W,
-                              context_offsets=(-1,))
+    dataset = KittiRawDataset(
+        root, write_split(tmp_path / "s.txt", [f"{DRIVE_A} 1 l"]), height=H, width=W, context_offsets=(-1,)
+    )
     sample = dataset[0]
     assert sample["context"].shape == (1, 3, H, W) and "context_pose" not in sample  # no OXTS: no poses
 
@@ -159,8 +161,15 @@ def test_datamodule_batches_for_both_layouts(raw_root, odometry_root, tmp_path):
     test = next(iter(raw.test_dataloader()))
     assert test["gt_depth"].shape == (2, 1, 16, 48) and test["gt_size"].tolist() == [[16, 48], [16, 48]]
     assert "context" not in test
-    odometry = KittiDataModule(layout="odometry", root=odometry_root, train_sequences=["00"],
-                               val_sequences=["01"], test_sequences=["01"], context_offsets=[1], **common)
+    odometry = KittiDataModule(
+        layout="odometry",
+        root=odometry_root,
+        train_sequences=["00"],
+        val_sequences=["01"],
+        test_sequences=["01"],
+        context_offsets=[1],
+        **common,
+    )
     odometry.setup("fit")
     batch = next(iter(odometry.train_dataloader()))
     assert batch["context"].shape == (2, 1, 3, H, W) and batch["pose"].shape == (2, 4, 4)
@@ -169,8 +178,18 @@ def test_datamodule_batches_for_both_layouts(raw_root, odometry_root, tmp_path):
 def test_datamodule_colour_augments_only_in_training(raw_root, tmp_path):
     split_dir = tmp_path / "splits"
     write_split(split_dir / "train_files.txt", [f"{DRIVE_A} {f} l" for f in range(4)])
-    dm = KittiDataModule(root=raw_root, split_dir=split_dir, val_split=None, test_split=None, height=H, width=W,
-                         batch_size=4, num_workers=0, pin_memory=False, augment={"flip_probability": 0.0, "colour": {"probability": 1.0}})
+    dm = KittiDataModule(
+        root=raw_root,
+        split_dir=split_dir,
+        val_split=None,
+        test_split=None,
+        height=H,
+        width=W,
+        batch_size=4,
+        num_workers=0,
+        pin_memory=False,
+        augment={"flip_probability": 0.0, "colour": {"probability": 1.0}},
+    )
     batch = next(iter(dm.train_dataloader()))
 
     class FakeTrainer:
@@ -199,8 +218,19 @@ def test_worker_seeding_is_deterministic(raw_root, tmp_path):
     write_split(split_dir / "train_files.txt", [f"{DRIVE_A} {f % 4} l" for f in range(16)])
 
     def flips(seed: int) -> list[bool]:
-        dm = KittiDataModule(root=raw_root, split_dir=split_dir, val_split=None, test_split=None, height=H, width=W,
-                             batch_size=4, num_workers=2, pin_memory=False, persistent_workers=False, seed=seed)
+        dm = KittiDataModule(
+            root=raw_root,
+            split_dir=split_dir,
+            val_split=None,
+            test_split=None,
+            height=H,
+            width=W,
+            batch_size=4,
+            num_workers=2,
+            pin_memory=False,
+            persistent_workers=False,
+            seed=seed,
+        )
         return [bool(m) for batch in dm.train_dataloader() for m in batch["mirrored"]]
 
     first = flips(seed=3)

@@ -49,7 +49,9 @@ def _split(world: Path, name: str) -> Path:
     return world / "splits" / "synthetic" / f"{name}_files.txt"
 
 
-def _resized_disparity(gt_depth: torch.Tensor, K: torch.Tensor, baseline: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def _resized_disparity(
+    gt_depth: torch.Tensor, K: torch.Tensor, baseline: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Target disparity (B, 1, H, W) as a fraction of width from raw-resolution depth, and its validity mask."""
     depth = F.interpolate(gt_depth, size=(H, W), mode="nearest")
     valid = depth > 0
@@ -95,7 +97,10 @@ def test_flip_with_swap_and_right_lines_stay_valid_stereo_samples(world):
     assert all(bool(s["mirrored"]) and int(s["camera"]) == 3 for s in samples)
     # The target is now the mirrored right image: its disparity is the right camera's, mirrored.
     right_depth = torch.stack(
-        [torch.from_numpy(layout.gt_depth(s["drive"], 3, int(s["frame"]), "dense_png")[:, ::-1].copy())[None] for s in samples]
+        [
+            torch.from_numpy(layout.gt_depth(s["drive"], 3, int(s["frame"]), "dense_png")[:, ::-1].copy())[None]
+            for s in samples
+        ]
     )
     batch = torch.utils.data.default_collate(samples)
     disparity, valid = _resized_disparity(right_depth, batch["K"], batch["baseline"])
@@ -146,20 +151,31 @@ def test_temporal_context_warps_onto_the_target_with_ground_truth_pose(world):
     samples = [flipped[i] for i in range(len(flipped))]
     layout = RawLayout(world / "raw")
     for s in samples:
-        s["gt_depth"] = torch.from_numpy(layout.gt_depth(s["drive"], 3, int(s["frame"]), "dense_png")[:, ::-1].copy())[None]
+        s["gt_depth"] = torch.from_numpy(layout.gt_depth(s["drive"], 3, int(s["frame"]), "dense_png")[:, ::-1].copy())[
+            None
+        ]
     flipped_with_pose, flipped_without = _temporal_errors(torch.utils.data.default_collate(samples))
     assert flipped_with_pose < 0.7 * flipped_without
     # flip_mode=mirror (the pose stage on a frozen depth net) mirrors the left camera's triplet without the swap:
     # no partner images of the context frames are loaded, and the mirrored context warps onto the mirrored target
     # with the mirrored pose just as well.
-    mirrored = KittiRawDataset(world / "raw", _split(world, "all"), height=H, width=W, context_offsets=(-1, 1),
-                               flip_probability=1.0, flip_mode="mirror")
+    mirrored = KittiRawDataset(
+        world / "raw",
+        _split(world, "all"),
+        height=H,
+        width=W,
+        context_offsets=(-1, 1),
+        flip_probability=1.0,
+        flip_mode="mirror",
+    )
     assert not mirrored.context_stereo and flipped.context_stereo
     samples = [mirrored[i] for i in range(len(mirrored))]
     assert all(bool(s["mirrored"]) and int(s["camera"]) == 2 and "context_stereo" not in s for s in samples)
     torch.testing.assert_close(samples[0]["image"], dataset[0]["image"].flip(-1))
     for s in samples:
-        s["gt_depth"] = torch.from_numpy(layout.gt_depth(s["drive"], 2, int(s["frame"]), "dense_png")[:, ::-1].copy())[None]
+        s["gt_depth"] = torch.from_numpy(layout.gt_depth(s["drive"], 2, int(s["frame"]), "dense_png")[:, ::-1].copy())[
+            None
+        ]
     mirrored_with_pose, mirrored_without = _temporal_errors(torch.utils.data.default_collate(samples))
     assert mirrored_with_pose < 0.7 * mirrored_without
     assert mirrored_with_pose == pytest.approx(with_pose, rel=0.1)
@@ -215,20 +231,38 @@ def test_datamodule_from_config_yields_documented_batches(world, info, name):
     if name == "synthetic":
         overrides = {"world_root": str(world), "world": TINY, "height": H, "width": W}
     else:
-        overrides = {"root": str(world / "odometry"), "train_sequences": ["00"], "val_sequences": ["01"],
-                     "test_sequences": ["01"], "height": H, "width": W}
+        overrides = {
+            "root": str(world / "odometry"),
+            "train_sequences": ["00"],
+            "val_sequences": ["01"],
+            "test_sequences": ["01"],
+            "height": H,
+            "width": W,
+        }
     dm = _compose(name, {"batch_size": 2, "num_workers": 0, "pin_memory": False, **overrides})
     dm.prepare_data()
     dm.setup("fit")
     batch = next(iter(dm.train_dataloader()))
     B, N = 2, len(dm.context_offsets)
-    expected = {"image": (B, 3, H, W), "stereo": (B, 3, H, W), "K": (B, 3, 3), "baseline": (B,),
-                "frame": (B,), "camera": (B,), "mirrored": (B,), "index": (B,), "pose": (B, 4, 4)}
+    expected = {
+        "image": (B, 3, H, W),
+        "stereo": (B, 3, H, W),
+        "K": (B, 3, 3),
+        "baseline": (B,),
+        "frame": (B,),
+        "camera": (B,),
+        "mirrored": (B,),
+        "index": (B,),
+        "pose": (B, 4, 4),
+    }
     if N:
         expected.update({"context": (B, N, 3, H, W), "context_pose": (B, N, 4, 4)})
     for key, shape in expected.items():
         assert tuple(batch[key].shape) == shape, key
-    assert batch["image"].dtype == torch.float32 and 0.0 <= float(batch["image"].min()) <= float(batch["image"].max()) <= 1.0
+    assert (
+        batch["image"].dtype == torch.float32
+        and 0.0 <= float(batch["image"].min()) <= float(batch["image"].max()) <= 1.0
+    )
     assert batch["frame"].dtype == torch.int64 and batch["mirrored"].dtype == torch.bool
     assert isinstance(batch["drive"], list) and len(batch["drive"]) == B
     assert torch.allclose(batch["baseline"], torch.full((B,), info["baseline_m"]))

@@ -81,7 +81,9 @@ def test_mirror_maps_projections_and_poses_consistently():
         assert float(u_m) == pytest.approx(width - 1 - float(u), abs=1e-5) and float(v_m) == pytest.approx(float(v))
         # The point seen from each context camera lands on the mirrored pixel too.
         for i in range(2):
-            in_context = (sample["context_pose"][i].double() @ torch.cat([point.double(), torch.ones(1, dtype=torch.float64)]))[:3]
+            in_context = (
+                sample["context_pose"][i].double() @ torch.cat([point.double(), torch.ones(1, dtype=torch.float64)])
+            )[:3]
             mirrored_point = torch.cat([M[:3, :3] @ point.double(), torch.ones(1, dtype=torch.float64)])
             in_context_m = (mirrored["context_pose"][i].double() @ mirrored_point)[:3]
             uc, _ = _pixel(sample["K"], in_context)

@@ -34,9 +34,18 @@ from run_helpers import tiny_world_overrides
 
 MAX_STEPS = 8
 # 4 drives of 8 frames: 24 training triplets at batch 2, so 12 steps per epoch; a checkpoint at every step.
-TRAIN = ["resolution=128x64", "data.batch_size=2", "trainer.max_epochs=-1", f"trainer.max_steps={MAX_STEPS}",
-         "progress_bar=false", "report_baseline=false", "model.depth_net.width_multiplier=0.25",
-         "checkpoint_every_n_steps=1", "trainer.check_val_every_n_epoch=100", "model.log_images_every_n_steps=0"]
+TRAIN = [
+    "resolution=128x64",
+    "data.batch_size=2",
+    "trainer.max_epochs=-1",
+    f"trainer.max_steps={MAX_STEPS}",
+    "progress_bar=false",
+    "report_baseline=false",
+    "model.depth_net.width_multiplier=0.25",
+    "checkpoint_every_n_steps=1",
+    "trainer.check_val_every_n_epoch=100",
+    "model.log_images_every_n_steps=0",
+]
 
 
 @pytest.fixture(scope="module")
@@ -66,8 +75,13 @@ def _other_filesystem_tmpdir(tmp_path: Path) -> Path:
 
 def _train_process(world: Path, run_dir: Path, tmpdir: Path, *extra: str) -> subprocess.Popen:
     env = dict(os.environ, TMPDIR=str(tmpdir), OMP_NUM_THREADS="1")
-    return subprocess.Popen([sys.executable, "-m", "superdepth.train", *_overrides(world, run_dir, *extra)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+    return subprocess.Popen(
+        [sys.executable, "-m", "superdepth.train", *_overrides(world, run_dir, *extra)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
 
 
 def _partials(ckpt_dir: Path) -> list[Path]:
@@ -94,7 +108,9 @@ def test_sigkill_at_any_moment_loses_nothing_and_leaves_no_temp_file(world, tmp_
     kills = []
 
     def writing(process):  # in the middle of replacing last.ckpt: this process's own partial file exists
-        return lambda: last.is_file() and any(p.name.endswith(f".{process.pid}{PARTIAL_SUFFIX}") for p in _partials(ckpt_dir))
+        return lambda: (
+            last.is_file() and any(p.name.endswith(f".{process.pid}{PARTIAL_SUFFIX}") for p in _partials(ckpt_dir))
+        )
 
     def after_writes(count):  # last.ckpt has been replaced `count` times since the process started
         seen = set()
@@ -105,6 +121,7 @@ def test_sigkill_at_any_moment_loses_nothing_and_leaves_no_temp_file(world, tmp_
             except FileNotFoundError:
                 pass
             return len(seen) > count
+
         return lambda process: condition
 
     # 1: in the middle of replacing last.ckpt; 2: between writes, a few steps on; 3: in the middle of the first

@@ -42,8 +42,13 @@ def _test_ground_truths(world_root: Path) -> list[np.ndarray]:
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "superdepth.evaluate", *args], capture_output=True, text=True,
-                          env=dict(os.environ), timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "superdepth.evaluate", *args],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ),
+        timeout=300,
+    )
 
 
 def test_known_prediction_gives_the_analytic_metrics_through_the_cli(world_root, tmp_path):
@@ -51,8 +56,15 @@ def test_known_prediction_gives_the_analytic_metrics_through_the_cli(world_root,
     # 0.9 x GT: never above the 80 m cap, so no clamping; abs_rel 0.1, a1 1, rmse_log |log 0.9| exactly.
     predictions = tmp_path / "pred.npz"
     np.savez_compressed(predictions, **{f"depth_{i:05d}": 0.9 * gt for i, gt in enumerate(gts)})
-    result = _cli(f"predictions={predictions}", "data=synthetic", f"data.world_root={world_root}", *WORLD,
-                  f"output_dir={tmp_path / 'out'}", "progress_bar=false", "name=gt_x0.9")
+    result = _cli(
+        f"predictions={predictions}",
+        "data=synthetic",
+        f"data.world_root={world_root}",
+        *WORLD,
+        f"output_dir={tmp_path / 'out'}",
+        "progress_bar=false",
+        "name=gt_x0.9",
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     written = json.loads((tmp_path / "out" / "depth_metrics.json").read_text())
     metrics = written["metrics"]
@@ -67,8 +79,13 @@ def test_known_prediction_gives_the_analytic_metrics_through_the_cli(world_root,
     assert metrics["rmse"] == pytest.approx(np.mean(rmse), rel=1e-5)
     assert metrics["rmse_log"] == pytest.approx(-math.log(0.9), rel=1e-5)
     assert metrics["a1"] == metrics["a2"] == metrics["a3"] == 1.0
-    assert written["protocol"] == {"crop": "garg", "min_depth": 1e-3, "max_depth": 80.0,
-                                   "median_scaling": False, "post_process": False}
+    assert written["protocol"] == {
+        "crop": "garg",
+        "min_depth": 1e-3,
+        "max_depth": 80.0,
+        "median_scaling": False,
+        "post_process": False,
+    }
     row = (tmp_path / "out" / "depth_metrics.md").read_text().splitlines()[-1]
     assert row.startswith("| gt_x0.9 | 0.100 |")
     # The command's log, held until the output folder was created, then copied into it.
@@ -79,8 +96,15 @@ def test_median_scaling_recovers_a_scaled_prediction(world_root, tmp_path):
     gts = _test_ground_truths(world_root)
     predictions = tmp_path / "pred.npz"
     np.savez_compressed(predictions, **{f"depth_{i:05d}": 0.25 * gt for i, gt in enumerate(gts)})
-    result = _cli(f"predictions={predictions}", "data=synthetic", f"data.world_root={world_root}", *WORLD,
-                  f"output_dir={tmp_path / 'out'}", "progress_bar=false", "median_scaling=true")
+    result = _cli(
+        f"predictions={predictions}",
+        "data=synthetic",
+        f"data.world_root={world_root}",
+        *WORLD,
+        f"output_dir={tmp_path / 'out'}",
+        "progress_bar=false",
+        "median_scaling=true",
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     metrics = json.loads((tmp_path / "out" / "depth_metrics.json").read_text())["metrics"]
     assert metrics["abs_rel"] == pytest.approx(0.0, abs=1e-6)

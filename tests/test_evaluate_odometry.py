@@ -74,8 +74,9 @@ def _frame_image(frame: int) -> np.ndarray:
 @pytest.fixture(scope="module")
 def tree(tmp_path_factory) -> Path:
     """A KITTI odometry tree: 00 straight (train), 01 curved with frame-encoding images (test)."""
-    root = write_odometry_tree(tmp_path_factory.mktemp("odometry") / "kitti",
-                               {"00": STRAIGHT_FRAMES, "01": CURVED_FRAMES}, *TREE_SIZE)
+    root = write_odometry_tree(
+        tmp_path_factory.mktemp("odometry") / "kitti", {"00": STRAIGHT_FRAMES, "01": CURVED_FRAMES}, *TREE_SIZE
+    )
     curved = _chain([_step(_yaw(CURVED_YAW), CURVED_STEP_M)] * (CURVED_FRAMES - 1))
     write_kitti_poses(root / "poses" / "01.txt", curved)
     for frame in range(CURVED_FRAMES):
@@ -87,10 +88,20 @@ def tree(tmp_path_factory) -> Path:
 
 def _eval_cfg(tree: Path, out: Path, *overrides: str):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose("eval", overrides=[
-            "task=odometry", "data=kitti_odometry", f"data.root={tree}", "data.train_sequences=[00]",
-            "data.test_sequences=[01]", f"output_dir={out}", "progress_bar=false", "num_workers=0", *overrides,
-        ])
+        return compose(
+            "eval",
+            overrides=[
+                "task=odometry",
+                "data=kitti_odometry",
+                f"data.root={tree}",
+                "data.train_sequences=[00]",
+                "data.test_sequences=[01]",
+                f"output_dir={out}",
+                "progress_bar=false",
+                "num_workers=0",
+                *overrides,
+            ],
+        )
 
 
 def test_ground_truth_poses_score_zero_through_the_cli(tree, tmp_path, monkeypatch, capsys):
@@ -101,11 +112,21 @@ def test_ground_truth_poses_score_zero_through_the_cli(tree, tmp_path, monkeypat
     monkeypatch.setattr(root_logger, "handlers", list(root_logger.handlers))
     monkeypatch.setattr(root_logger, "level", root_logger.level)
     # The console script's own entry function, in-process (a subprocess would spend seconds importing torch).
-    monkeypatch.setattr(sys, "argv", [
-        "superdepth-eval", "task=odometry", f"predictions={tree / 'poses'}", "data=kitti_odometry",
-        f"data.root={tree}", "data.train_sequences=[00]", "data.test_sequences=[01]", f"output_dir={tmp_path}",
-        "progress_bar=false",
-    ])
+    monkeypatch.setattr(
+        sys,
+        "argv",
+        [
+            "superdepth-eval",
+            "task=odometry",
+            f"predictions={tree / 'poses'}",
+            "data=kitti_odometry",
+            f"data.root={tree}",
+            "data.train_sequences=[00]",
+            "data.test_sequences=[01]",
+            f"output_dir={tmp_path}",
+            "progress_bar=false",
+        ],
+    )
     main()
     assert "test: t_rel 0.0000 r_rel 0.0000 ate 0.0000  (sequences 01)" in capsys.readouterr().out
     written = json.loads((tmp_path / "odometry_metrics.json").read_text())
@@ -114,8 +135,11 @@ def test_ground_truth_poses_score_zero_through_the_cli(tree, tmp_path, monkeypat
         assert entry["frames"] == frames and entry["num_segments"] > 0
         for key in ("t_rel", "r_rel", "ate"):
             assert entry[key] == pytest.approx(0.0, abs=1e-9), key
-        np.testing.assert_allclose(read_poses(tmp_path / "trajectories" / f"{name}.txt"),
-                                   relative_to_first(read_poses(tree / "poses" / f"{name}.txt")), atol=1e-12)
+        np.testing.assert_allclose(
+            read_poses(tmp_path / "trajectories" / f"{name}.txt"),
+            relative_to_first(read_poses(tree / "poses" / f"{name}.txt")),
+            atol=1e-12,
+        )
     assert written["sequences"]["00"]["role"] == "train" and written["sequences"]["01"]["role"] == "test"
     assert written["averages"]["overall"]["sequences"] == ["00", "01"]
     assert (tmp_path / "plots" / "01.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -125,14 +149,19 @@ def test_known_drifts_score_their_analytic_errors(tree, tmp_path):
     scale, yaw_drift = 1.01, 1e-3
     predictions = tmp_path / "pred"
     write_kitti_poses(predictions / "00.txt", _chain([_step(np.eye(3), scale)] * (STRAIGHT_FRAMES - 1)))
-    write_kitti_poses(predictions / "01.txt",
-                      _chain([_step(_yaw(CURVED_YAW + yaw_drift), CURVED_STEP_M)] * (CURVED_FRAMES - 1)))
+    write_kitti_poses(
+        predictions / "01.txt", _chain([_step(_yaw(CURVED_YAW + yaw_drift), CURVED_STEP_M)] * (CURVED_FRAMES - 1))
+    )
     result = evaluate_odometry(_eval_cfg(tree, tmp_path / "out", f"predictions={predictions}", "plots=false"))
 
     # Devkit: a segment of length L from `first` ends at the first frame whose path distance exceeds
     # dist[first] + L, and its error is divided by L (not by the longer true segment length).
-    straight = [(scale - 1.0) * (length + 1) / length for first in range(0, STRAIGHT_FRAMES, 10)
-                for length in KITTI_LENGTHS if first + length + 1 < STRAIGHT_FRAMES]
+    straight = [
+        (scale - 1.0) * (length + 1) / length
+        for first in range(0, STRAIGHT_FRAMES, 10)
+        for length in KITTI_LENGTHS
+        if first + length + 1 < STRAIGHT_FRAMES
+    ]
     assert len(straight) == 3
     entry = result["sequences"]["00"]
     assert entry["t_rel"] == pytest.approx(100.0 * np.mean(straight), rel=1e-9)
@@ -155,15 +184,23 @@ def test_known_drifts_score_their_analytic_errors(tree, tmp_path):
     assert averages["test"]["r_rel"] == result["sequences"]["01"]["r_rel"]
     assert averages["overall"]["t_rel"] == pytest.approx(np.mean([e["t_rel"] for e in result["sequences"].values()]))
     table = (tmp_path / "out" / "odometry_table.md").read_text().split("\n\n")[0].splitlines()
-    assert [row.split("|")[1].strip() for row in table[2:]] == ["00", "01", "**Train avg**", "**Test avg**",
-                                                                "**Overall avg**"]
+    assert [row.split("|")[1].strip() for row in table[2:]] == [
+        "00",
+        "01",
+        "**Train avg**",
+        "**Test avg**",
+        "**Overall avg**",
+    ]
     assert f"{result['sequences']['00']['t_rel']:.2f}" in table[2]
     # The model's columns, then the constant-velocity baseline's (the mean motion of train sequence 00).
-    assert table[0] == ("| Seq | split | model t_rel (%) | model r_rel (°/100 m) | model ATE (m) | const. vel. t_rel (%) "
-                        "| const. vel. r_rel (°/100 m) | const. vel. ATE (m) |")
+    assert table[0] == (
+        "| Seq | split | model t_rel (%) | model r_rel (°/100 m) | model ATE (m) | const. vel. t_rel (%) "
+        "| const. vel. r_rel (°/100 m) | const. vel. ATE (m) |"
+    )
     baseline = result["baselines"]["constant_velocity"]
     assert table[2].split(" | ")[5:] == [f"{baseline['sequences']['00'][k]:.2f}" for k in ("t_rel", "r_rel")] + [
-        f"{baseline['sequences']['00']['ate']:.2f} |"]
+        f"{baseline['sequences']['00']['ate']:.2f} |"
+    ]
 
 
 # The constant-velocity baseline.
@@ -175,10 +212,13 @@ WRONG_SPEED_M = 1.5  # sequence 03: 1.5 m per frame straight ahead, the baseline
 @pytest.fixture(scope="module")
 def motion_tree(tmp_path_factory) -> Path:
     """Sequences 00, 01 at the same constant velocity on a circle, 02 stop-and-go, 03 at a constant 1.5 m / frame."""
-    root = write_odometry_tree(tmp_path_factory.mktemp("motion") / "kitti",
-                               {**CONSTANT_FRAMES, "02": STOP_AND_GO_FRAMES, "03": 40}, *TREE_SIZE)
+    root = write_odometry_tree(
+        tmp_path_factory.mktemp("motion") / "kitti", {**CONSTANT_FRAMES, "02": STOP_AND_GO_FRAMES, "03": 40}, *TREE_SIZE
+    )
     for name, frames in CONSTANT_FRAMES.items():
-        write_kitti_poses(root / "poses" / f"{name}.txt", _chain([_step(_yaw(CURVED_YAW), CURVED_STEP_M)] * (frames - 1)))
+        write_kitti_poses(
+            root / "poses" / f"{name}.txt", _chain([_step(_yaw(CURVED_YAW), CURVED_STEP_M)] * (frames - 1))
+        )
     stop_and_go = [_step(np.eye(3), 2.0 if k % 2 == 0 else 0.0) for k in range(STOP_AND_GO_FRAMES - 1)]
     write_kitti_poses(root / "poses" / "02.txt", _chain(stop_and_go))
     write_kitti_poses(root / "poses" / "03.txt", _chain([_step(np.eye(3), WRONG_SPEED_M)] * 39))
@@ -187,11 +227,21 @@ def motion_tree(tmp_path_factory) -> Path:
 
 def _baseline_cfg(tree: Path, out: Path, train: str, test: str, *overrides: str):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose("eval", overrides=[
-            "task=odometry", "data=kitti_odometry", f"data.root={tree}", f"data.train_sequences={train}",
-            f"data.test_sequences={test}", f"predictions={tree / 'poses'}", f"output_dir={out}", "progress_bar=false",
-            "plots=false", *overrides,
-        ])
+        return compose(
+            "eval",
+            overrides=[
+                "task=odometry",
+                "data=kitti_odometry",
+                f"data.root={tree}",
+                f"data.train_sequences={train}",
+                f"data.test_sequences={test}",
+                f"predictions={tree / 'poses'}",
+                f"output_dir={out}",
+                "progress_bar=false",
+                "plots=false",
+                *overrides,
+            ],
+        )
 
 
 def test_the_mean_motion_has_the_mean_translation_and_the_mean_rotation():
@@ -221,10 +271,17 @@ def test_the_baseline_of_a_constant_velocity_drive_is_exact(motion_tree, tmp_pat
     # r_rel's floor: the devkit's arccos((trace - 1) / 2) turns float64 round-off of 1e-16 into 1e-8 rad.
     assert entry["r_rel"] < 1e-5
     assert baseline["averages"]["test"]["sequences"] == ["01"] and result["baselines_skipped"] == {}
-    np.testing.assert_allclose(read_poses(tmp_path / "baselines" / "constant_velocity" / "01.txt"),
-                               relative_to_first(read_poses(motion_tree / "poses" / "01.txt")), atol=1e-9)
-    assert json.loads((tmp_path / "odometry_metrics.json").read_text())["baselines"]["constant_velocity"]["motion"][
-        "steps"] == CONSTANT_FRAMES["00"] - 1
+    np.testing.assert_allclose(
+        read_poses(tmp_path / "baselines" / "constant_velocity" / "01.txt"),
+        relative_to_first(read_poses(motion_tree / "poses" / "01.txt")),
+        atol=1e-9,
+    )
+    assert (
+        json.loads((tmp_path / "odometry_metrics.json").read_text())["baselines"]["constant_velocity"]["motion"][
+            "steps"
+        ]
+        == CONSTANT_FRAMES["00"] - 1
+    )
 
 
 def test_the_baseline_of_a_stop_and_go_drive_at_a_wrong_speed_scores_the_devkit_error(motion_tree, tmp_path):
@@ -232,9 +289,12 @@ def test_the_baseline_of_a_stop_and_go_drive_at_a_wrong_speed_scores_the_devkit_
     entry = result["baselines"]["constant_velocity"]["sequences"]["02"]
     # From an even frame (every start: step 10), the first frame beyond L (even) metres is L + 1 frames later,
     # at L + 2 m; the baseline has gone (L + 1) * 1.5 m, and the devkit divides the difference by L.
-    errors = [abs(WRONG_SPEED_M * (length + 1) - (length + 2)) / length
-              for first in range(0, STOP_AND_GO_FRAMES, 10) for length in KITTI_LENGTHS
-              if first + length + 1 < STOP_AND_GO_FRAMES]
+    errors = [
+        abs(WRONG_SPEED_M * (length + 1) - (length + 2)) / length
+        for first in range(0, STOP_AND_GO_FRAMES, 10)
+        for length in KITTI_LENGTHS
+        if first + length + 1 < STOP_AND_GO_FRAMES
+    ]
     assert entry["num_segments"] == len(errors) == 13 + 3
     assert entry["t_rel"] == pytest.approx(100.0 * np.mean(errors), rel=1e-9)
     assert entry["r_rel"] == pytest.approx(0.0, abs=1e-9)
@@ -300,11 +360,23 @@ def pose_checkpoint(tmp_path_factory) -> Path:
 def _world_cfg(checkpoint: Path, out: Path, *overrides: str):
     world = tiny_world_overrides(checkpoint.parents[2] / "world")
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose("eval", overrides=[
-            "task=odometry", f"checkpoint={checkpoint}", "data=synthetic_odometry", *world,
-            "data.world.odometry_frames=6", "data.train_sequences=[03]", "data.test_sequences=[04]",
-            "segment_lengths=[1,2]", "segment_step=1", f"output_dir={out}", "progress_bar=false", *overrides,
-        ])
+        return compose(
+            "eval",
+            overrides=[
+                "task=odometry",
+                f"checkpoint={checkpoint}",
+                "data=synthetic_odometry",
+                *world,
+                "data.world.odometry_frames=6",
+                "data.train_sequences=[03]",
+                "data.test_sequences=[04]",
+                "segment_lengths=[1,2]",
+                "segment_step=1",
+                f"output_dir={out}",
+                "progress_bar=false",
+                *overrides,
+            ],
+        )
 
 
 def test_a_pose_stage_checkpoint_runs_end_to_end(pose_checkpoint, tmp_path):
@@ -359,7 +431,9 @@ def test_a_missing_predictions_file_is_named(tree, tmp_path):
 
 def test_depth_data_is_refused_with_the_fix(tmp_path):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("eval", overrides=["task=odometry", f"predictions={tmp_path}", "data=synthetic",
-                                         f"output_dir={tmp_path / 'out'}"])
+        cfg = compose(
+            "eval",
+            overrides=["task=odometry", f"predictions={tmp_path}", "data=synthetic", f"output_dir={tmp_path / 'out'}"],
+        )
     with pytest.raises(ValueError, match="data=kitti_odometry.*data=synthetic_odometry"):
         evaluate_odometry(cfg)

@@ -161,7 +161,10 @@ def tiny_ablation(tmp_path_factory, tiny_run_overrides) -> tuple[Path, Path]:
 def test_ablation_writes_four_rows_in_the_paper_layout_with_bold_best(tiny_ablation):
     runs, output = tiny_ablation
     md = output.with_suffix(".md").read_text().splitlines()
-    assert md[0] == "| Method | Resolution | Dataset | Train | Abs Rel | Sq Rel | RMSE | RMSE log | δ<1.25 | δ<1.25² | δ<1.25³ |"
+    assert (
+        md[0]
+        == "| Method | Resolution | Dataset | Train | Abs Rel | Sq Rel | RMSE | RMSE log | δ<1.25 | δ<1.25² | δ<1.25³ |"
+    )
     body = [line for line in md[2:6]]
     assert [line.split(" | ")[0] for line in body] == ["| Ours", "| Ours-SP", "| Ours-FA", "| Ours-SP+FA"]
     assert all(" | 128x64 | Synth | S | " in line for line in body)
@@ -183,7 +186,9 @@ def test_ablation_writes_four_rows_in_the_paper_layout_with_bold_best(tiny_ablat
 
 
 @pytest.mark.slow
-def test_a_second_ablation_reuses_every_run_and_the_sweep_shares_the_baseline(tiny_ablation, tiny_run_overrides, monkeypatch):
+def test_a_second_ablation_reuses_every_run_and_the_sweep_shares_the_baseline(
+    tiny_ablation, tiny_run_overrides, monkeypatch
+):
     runs, output = tiny_ablation
     before = {p: p.stat().st_mtime_ns for p in runs.glob("*/metrics.json")}
     trained = []
@@ -192,10 +197,18 @@ def test_a_second_ablation_reuses_every_run_and_the_sweep_shares_the_baseline(ti
     assert trained == [] and {p: p.stat().st_mtime_ns for p in runs.glob("*/metrics.json")} == before
     monkeypatch.undo()
     sweep_output = output.with_name("sweep")
-    status = resolution_sweep.main([
-        "--runs-dir", str(runs), "--output", str(sweep_output), "--resolutions", "128x64 192x64", "--no-progress",
-        *[o for o in tiny_run_overrides if not o.startswith("resolution=")],
-    ])
+    status = resolution_sweep.main(
+        [
+            "--runs-dir",
+            str(runs),
+            "--output",
+            str(sweep_output),
+            "--resolutions",
+            "128x64 192x64",
+            "--no-progress",
+            *[o for o in tiny_run_overrides if not o.startswith("resolution=")],
+        ]
+    )
     assert status == 0
     baseline_dir = json.loads(output.with_suffix(".json").read_text())["rows"][0]["run_dir"]
     sweep = json.loads(sweep_output.with_suffix(".json").read_text())
@@ -208,8 +221,9 @@ def test_a_second_ablation_reuses_every_run_and_the_sweep_shares_the_baseline(ti
 
 def test_a_failing_run_stops_the_driver_with_status_1_and_names_the_run(tmp_path, caplog):
     # An unknown resolution group fails in the training subprocess, before any data is read.
-    status = resolution_sweep.main(["--runs-dir", str(tmp_path), "--output", str(tmp_path / "s"),
-                                    "--resolutions", "100x32", "--no-progress"])
+    status = resolution_sweep.main(
+        ["--runs-dir", str(tmp_path), "--output", str(tmp_path / "s"), "--resolutions", "100x32", "--no-progress"]
+    )
     assert status == 1
     assert "exited with status 1" in caplog.text and str(tmp_path) in caplog.text
     assert not (tmp_path / "s.md").exists()
@@ -223,23 +237,49 @@ def test_odometry_table_trains_both_stages_and_writes_table_2(tmp_path, monkeypa
     monkeypatch.setenv("SUPERDEPTH_CACHE", str(tmp_path / "cache"))
     tiny = [o for o in tiny_world_overrides(None, drives=10, frames=4)]
     output = tmp_path / "results" / "odometry"
-    status = odometry_table.main([
-        "--runs-dir", str(tmp_path / "runs"), "--output", str(output), "--no-progress", *tiny,
-        "pose.data.world.odometry_frames=30", "resolution=128x64", "trainer.max_steps=1", "data.batch_size=2",
-        "model.depth_net.width_multiplier=0.25", "report_baseline=false", "eval.segment_lengths=[10,20]",
-    ])
+    status = odometry_table.main(
+        [
+            "--runs-dir",
+            str(tmp_path / "runs"),
+            "--output",
+            str(output),
+            "--no-progress",
+            *tiny,
+            "pose.data.world.odometry_frames=30",
+            "resolution=128x64",
+            "trainer.max_steps=1",
+            "data.batch_size=2",
+            "model.depth_net.width_multiplier=0.25",
+            "report_baseline=false",
+            "eval.segment_lengths=[10,20]",
+        ]
+    )
     assert status == 0
     md = output.with_suffix(".md").read_text().splitlines()
-    assert md[0] == ("| Seq | Split | Length (m) | t_rel (%) | r_rel (°/100 m) | ATE (m) | Const. vel. t_rel (%) "
-                     "| Const. vel. r_rel (°/100 m) | Const. vel. ATE (m) |")
+    assert md[0] == (
+        "| Seq | Split | Length (m) | t_rel (%) | r_rel (°/100 m) | ATE (m) | Const. vel. t_rel (%) "
+        "| Const. vel. r_rel (°/100 m) | Const. vel. ATE (m) |"
+    )
     assert [line.split(" | ")[:2] for line in md[2:9]] == [
-        ["| 10", "train"], ["| 11", "train"], ["| 12", "train"], ["| 13", "test"], ["| Train avg", ""],
-        ["| Test avg", ""], ["| Overall avg", ""]]
+        ["| 10", "train"],
+        ["| 11", "train"],
+        ["| 12", "train"],
+        ["| 13", "test"],
+        ["| Train avg", ""],
+        ["| Test avg", ""],
+        ["| Overall avg", ""],
+    ]
     record = json.loads(output.with_suffix(".json").read_text())
     # The three data choices of the default protocol, and the roles of the evaluation data.
-    assert {k: record["protocol"][k] for k in ("stereo_data", "pose_data", "data", "train_sequences", "test_sequences")} == {
-        "stereo_data": "synthetic", "pose_data": "synthetic_eigen", "data": "synthetic_odometry",
-        "train_sequences": ["10", "11", "12"], "test_sequences": ["13"]}
+    assert {
+        k: record["protocol"][k] for k in ("stereo_data", "pose_data", "data", "train_sequences", "test_sequences")
+    } == {
+        "stereo_data": "synthetic",
+        "pose_data": "synthetic_eigen",
+        "data": "synthetic_odometry",
+        "train_sequences": ["10", "11", "12"],
+        "test_sequences": ["13"],
+    }
     pose_overrides = json.loads((Path(record["pose_run"]) / "table_run.json").read_text())["overrides"]
     stereo_overrides = json.loads((Path(record["stereo_run"]) / "table_run.json").read_text())["overrides"]
     assert "data=synthetic" in stereo_overrides and "data=synthetic_eigen" in pose_overrides
@@ -247,9 +287,14 @@ def test_odometry_table_trains_both_stages_and_writes_table_2(tmp_path, monkeypa
     assert f"init_from={portable_path(record['stereo']['checkpoint'])}" in pose_overrides
     # pose.KEY=VALUE reaches the pose stage only, and (a world parameter) the evaluation: both read one world
     # folder, the raw layout for training and the odometry layout for scoring.
-    assert "data.world.odometry_frames=30" in pose_overrides and not any("odometry_frames" in o for o in stereo_overrides)
+    assert "data.world.odometry_frames=30" in pose_overrides and not any(
+        "odometry_frames" in o for o in stereo_overrides
+    )
     evaluation = record["evaluation"]
-    assert evaluation["overrides"][0] == "data=synthetic_odometry" and "data.world.odometry_frames=30" in evaluation["overrides"]
+    assert (
+        evaluation["overrides"][0] == "data=synthetic_odometry"
+        and "data.world.odometry_frames=30" in evaluation["overrides"]
+    )
     world = Path(evaluation["data"]["root"]).parent
     assert world.name == "160x48_10x4_seed0_odometry-True-4x30" and (world / "raw").is_dir()
     sequences = evaluation["sequences"]
@@ -262,8 +307,10 @@ def test_odometry_table_trains_both_stages_and_writes_table_2(tmp_path, monkeypa
     assert [r["cv_t_rel"] for r in record["rows"][:4]] == [baseline["sequences"][n]["t_rel"] for n in sorted(sequences)]
     assert record["rows"][5]["cv_ate"] == baseline["averages"]["test"]["ate"]
     notes = output.with_suffix(".md").read_text()
-    assert ("stereo stage paper_sp on data=synthetic; pose stage paper_pose (128x64) on data=synthetic_eigen" in notes
-            and "scored on data=synthetic_odometry: train sequences 10, 11, 12 (Train avg), test sequences 13" in notes)
+    assert (
+        "stereo stage paper_sp on data=synthetic; pose stage paper_pose (128x64) on data=synthetic_eigen" in notes
+        and "scored on data=synthetic_odometry: train sequences 10, 11, 12 (Train avg), test sequences 13" in notes
+    )
     assert "no scale alignment" in notes and "Constant-velocity baseline (const. vel.)" in notes
     assert r"CV t$_{rel}$" in output.with_suffix(".tex").read_text()
     trajectory = (Path(record["pose_run"]) / "eval_odometry" / "trajectories" / "13.txt").read_text().splitlines()
@@ -279,9 +326,21 @@ def test_odometry_table_dry_run_prints_the_three_commands_and_refuses_mixed_prot
     assert "superdepth.evaluate task=odometry" in lines[2] and lines[2].endswith(" data=kitti_odometry")
     assert not list(tmp_path.iterdir())  # nothing trained
     # The SfMLearner split trains the pose net on 00-08: four of the paper's test sequences.
-    status = odometry_table.main(["--runs-dir", str(tmp_path), "--dry-run", "--data", "kitti_odometry",
-                                  "--pose-data", "kitti_odometry_sfmlearner"])
-    assert status == 1 and "train_sequences 00, 03, 04, 05, 07, which are test sequences of data=kitti_odometry" in caplog.text
+    status = odometry_table.main(
+        [
+            "--runs-dir",
+            str(tmp_path),
+            "--dry-run",
+            "--data",
+            "kitti_odometry",
+            "--pose-data",
+            "kitti_odometry_sfmlearner",
+        ]
+    )
+    assert (
+        status == 1
+        and "train_sequences 00, 03, 04, 05, 07, which are test sequences of data=kitti_odometry" in caplog.text
+    )
     # A pose world other than the evaluation's.
     status = odometry_table.main(["--runs-dir", str(tmp_path), "--dry-run", "eval.data.world.seed=4"])
     assert status == 1 and "their world_root patterns must name the same folder" in caplog.text

@@ -48,8 +48,9 @@ def import_graph() -> dict[str, set[str]]:
                 source = node.module or ""
                 if node.level:
                     source = _resolve_relative(name, path.name == "__init__.py", node.level, node.module)
-                targets = [f"{source}.{alias.name}" if f"{source}.{alias.name}" in modules else source
-                           for alias in node.names]
+                targets = [
+                    f"{source}.{alias.name}" if f"{source}.{alias.name}" in modules else source for alias in node.names
+                ]
             for target in targets:
                 # `import superdepth.a.b` names a.b; anything outside the package is not part of the graph.
                 while target and target not in modules:
@@ -69,7 +70,7 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
         path.append(node)
         for successor in sorted(graph.get(node, ())):
             if state.get(successor) == 1:
-                return path[path.index(successor):] + [successor]
+                return path[path.index(successor) :] + [successor]
             if successor not in state:
                 cycle = visit(successor)
                 if cycle:
@@ -90,10 +91,7 @@ def _edges_without_packages(graph: dict[str, set[str]]) -> dict[str, set[str]]:
     # A package's __init__ re-exports its submodules, and a submodule importing a sibling through the package
     # (`from superdepth.data import x`) points back at it: that is Python's package structure, not a cycle
     # between ideas, so edges into an __init__ from its own subpackage are left out.
-    return {
-        name: {t for t in targets if not name.startswith(t + ".")}
-        for name, targets in graph.items()
-    }
+    return {name: {t for t in targets if not name.startswith(t + ".")} for name, targets in graph.items()}
 
 
 def test_the_graph_reader_finds_a_cycle_and_its_absence():
@@ -109,7 +107,6 @@ def test_the_graph_reader_finds_a_cycle_and_its_absence():
 def test_the_package_has_no_import_cycle():
     cycle = find_cycle(_edges_without_packages(import_graph()))
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
-
 
 
 def _function_level_imports(tree: ast.Module) -> list[ast.Import | ast.ImportFrom]:

@@ -177,7 +177,9 @@ def test_initial_disparity_shifts_the_branch_logit():
 
     features = torch.randn(2, 4, 3, 5)
     assert torch.allclose(DisparityBranch(Zeros(), 0.3)(features), torch.full((2, 1, 3, 5), 0.15))
-    assert torch.allclose(DisparityBranch(Zeros(), 0.3, initial_disparity=0.02)(features), torch.full((2, 1, 3, 5), 0.02))
+    assert torch.allclose(
+        DisparityBranch(Zeros(), 0.3, initial_disparity=0.02)(features), torch.full((2, 1, 3, 5), 0.02)
+    )
     with pytest.raises(ValueError, match="initial_disparity"):
         DisparityBranch(Zeros(), 0.3, initial_disparity=0.3)
     net = DispNet(disp_upsampler="subpixel", width_multiplier=0.25, initial_disparity=0.02)

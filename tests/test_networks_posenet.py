@@ -55,8 +55,9 @@ def test_encoder_init_keeps_channels_alive_and_features_input_dependent() -> Non
     net = PoseNet(num_context=2)
     generator = torch.Generator().manual_seed(1)
     # Smooth random "images" (upsampled noise), 8 different inputs.
-    frames = torch.nn.functional.interpolate(torch.rand(8, 9, 8, 16, generator=generator), size=(64, 128),
-                                             mode="bilinear", align_corners=False)
+    frames = torch.nn.functional.interpolate(
+        torch.rand(8, 9, 8, 16, generator=generator), size=(64, 128), mode="bilinear", align_corners=False
+    )
     with torch.no_grad():
         features = net.encoder((frames - net.input_mean) / net.input_std)
     dead = (features.amax(dim=(0, 2, 3)) <= 0).float().mean().item()

@@ -79,8 +79,14 @@ def test_log_file_leaves_nothing_when_the_folder_never_appears(tmp_path):
 
 
 def _cli(module: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, cwd=cwd,
-                          env=dict(os.environ), timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", module, *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=dict(os.environ),
+        timeout=300,
+    )
 
 
 @pytest.mark.parametrize("module", ["superdepth.evaluate", "superdepth.export"])

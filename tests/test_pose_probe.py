@@ -21,13 +21,35 @@ TRAIN, TEST = 3, 4  # 3 depth drives (sequences 00-02), then the long drives: se
 
 @pytest.fixture(scope="module")
 def world(tmp_path_factory) -> Path:
-    return ensure_world(tmp_path_factory.mktemp("pose_probe") / "world", drives=3, frames=4, width=160, height=48,
-                        odometry=True, odometry_drives=2, odometry_frames=40, progress=False)
+    return ensure_world(
+        tmp_path_factory.mktemp("pose_probe") / "world",
+        drives=3,
+        frames=4,
+        width=160,
+        height=48,
+        odometry=True,
+        odometry_drives=2,
+        odometry_frames=40,
+        progress=False,
+    )
 
 
 def _argv(world: Path, output: Path, *extra: str) -> list[str]:
-    return ["--world", str(world), "--train", str(TRAIN), "--test", str(TEST), "--resolution", f"{WIDTH}x{HEIGHT}",
-            "--workers", "0", "--output", str(output), *extra]
+    return [
+        "--world",
+        str(world),
+        "--train",
+        str(TRAIN),
+        "--test",
+        str(TEST),
+        "--resolution",
+        f"{WIDTH}x{HEIGHT}",
+        "--workers",
+        "0",
+        "--output",
+        str(output),
+        *extra,
+    ]
 
 
 class NotData:
@@ -44,7 +66,7 @@ def test_ground_truth_depth_is_the_worlds_depth_min_pooled_to_the_training_size(
     png = torch.from_numpy(read_depth_png(world / "raw" / folder / "proj_depth/groundtruth/image_02/0000000005.png"))
     png = torch.where(png > 0, png, torch.full_like(png, pose_probe.SKY_DEPTH_M))
     for y, x in ((3, 10), (12, 40), (20, 70), (0, 0)):
-        assert data.depth[4, 0, y, x] == png[2 * y:2 * y + 2, 2 * x:2 * x + 2].min()
+        assert data.depth[4, 0, y, x] == png[2 * y : 2 * y + 2, 2 * x : 2 * x + 2].min()
     # The true motion is the world's: the car drives forward (camera +z) by 0-1.5 m per frame, so target points
     # come nearer in frame t + 1 (T_target_to_context's z < 0) and recede in frame t - 1.
     to_next, to_previous = data.context_pose[:, 1, 2, 3], data.context_pose[:, 0, 2, 3]
@@ -54,8 +76,9 @@ def test_ground_truth_depth_is_the_worlds_depth_min_pooled_to_the_training_size(
 def test_a_short_run_learns_and_writes_finite_records(world, tmp_path):
     output = tmp_path / "out" / "probe.json"
     # Without the context reversal: it makes the mean motion zero, and 40 steps are too few to learn past that.
-    argv = _argv(world, output, "--steps", "40", "--eval-every", "20",
-                 "--flip", "0.5", "--colour", "0.5", "--reverse", "0")
+    argv = _argv(
+        world, output, "--steps", "40", "--eval-every", "20", "--flip", "0.5", "--colour", "0.5", "--reverse", "0"
+    )
     assert pose_probe.main(argv) == 0
     assert [p.name for p in output.parent.iterdir()] == ["probe.json"]  # the temporary file was renamed
     result = json.loads(output.read_text())

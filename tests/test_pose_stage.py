@@ -45,8 +45,17 @@ class TrueDisparity(nn.Module):
 @pytest.fixture(scope="module")
 def world(tmp_path_factory) -> Path:
     # 3 depth drives (0: train) and 2 long drives: drive 3, in the train split, moves at 0.6-1.5 m per frame.
-    return ensure_world(tmp_path_factory.mktemp("pose") / "world", drives=3, frames=4, width=WIDTH, height=HEIGHT,
-                        odometry=True, odometry_drives=2, odometry_frames=40, progress=False)
+    return ensure_world(
+        tmp_path_factory.mktemp("pose") / "world",
+        drives=3,
+        frames=4,
+        width=WIDTH,
+        height=HEIGHT,
+        odometry=True,
+        odometry_drives=2,
+        odometry_frames=40,
+        progress=False,
+    )
 
 
 def _disparity_table(world: Path) -> dict[str, torch.Tensor]:
@@ -62,9 +71,19 @@ def _disparity_table(world: Path) -> dict[str, torch.Tensor]:
 
 def _datamodule(world: Path) -> KittiDataModule:
     return KittiDataModule(
-        layout="raw", root=world / "raw", split_dir=world / "splits" / "synthetic", train_split="train_files.txt",
-        val_split=None, test_split=None, height=HEIGHT, width=WIDTH, batch_size=4, num_workers=0,
-        context_offsets=[-1, 1], gt=None, augment={"flip_probability": 0.0, "colour": None},
+        layout="raw",
+        root=world / "raw",
+        split_dir=world / "splits" / "synthetic",
+        train_split="train_files.txt",
+        val_split=None,
+        test_split=None,
+        height=HEIGHT,
+        width=WIDTH,
+        batch_size=4,
+        num_workers=0,
+        context_offsets=[-1, 1],
+        gt=None,
+        augment={"flip_probability": 0.0, "colour": None},
     )
 
 
@@ -83,8 +102,15 @@ def test_frozen_true_depth_drives_the_pose_net_to_the_true_translation(world):
         freeze_depth=True,
     )
     assert not any(p.requires_grad for p in module.depth_net.parameters())
-    trainer = pl.Trainer(max_steps=600, accelerator="cpu", logger=False, enable_checkpointing=False,
-                         enable_progress_bar=False, enable_model_summary=False, limit_val_batches=0)
+    trainer = pl.Trainer(
+        max_steps=600,
+        accelerator="cpu",
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        limit_val_batches=0,
+    )
     trainer.fit(module, datamodule=_datamodule(world))
     assert trainer.global_step == 600
 
@@ -109,8 +135,12 @@ def test_frozen_true_depth_drives_the_pose_net_to_the_true_translation(world):
 
 def test_freeze_depth_needs_the_pose_stage():
     with pytest.raises(ValueError, match="freeze_depth"):
-        SuperDepthModule(depth_net=TrueDisparity({}), stereo_loss=StereoLoss(),
-                         optimizer=functools.partial(torch.optim.Adam, lr=1e-4), freeze_depth=True)
+        SuperDepthModule(
+            depth_net=TrueDisparity({}),
+            stereo_loss=StereoLoss(),
+            optimizer=functools.partial(torch.optim.Adam, lr=1e-4),
+            freeze_depth=True,
+        )
 
 
 class SmoothDisparity(nn.Module):
@@ -127,12 +157,23 @@ def test_pose_branch_runs_in_float32_under_a_bfloat16_autocast():
     # bfloat16 rounds PoseNet's metric translations and the photometric residuals to 8 significant bits: under a
     # bf16-mixed trainer the pose net and Eq. 8 must compute exactly what they compute in float32.
     torch.manual_seed(0)
-    module = SuperDepthModule(depth_net=SmoothDisparity(), stereo_loss=StereoLoss(),
-                              optimizer=functools.partial(torch.optim.Adam, lr=1e-4), pose_net=PoseNet(num_context=2),
-                              multiview_loss=MultiViewLoss(alpha=0.05), stage="pose", freeze_depth=True)
+    module = SuperDepthModule(
+        depth_net=SmoothDisparity(),
+        stereo_loss=StereoLoss(),
+        optimizer=functools.partial(torch.optim.Adam, lr=1e-4),
+        pose_net=PoseNet(num_context=2),
+        multiview_loss=MultiViewLoss(alpha=0.05),
+        stage="pose",
+        freeze_depth=True,
+    )
     image = torch.rand(2, 3, 64, 128)
-    batch = {"image": image, "stereo": torch.rand_like(image), "context": torch.rand(2, 2, 3, 64, 128),
-             "K": torch.tensor([[60.0, 0, 64], [0, 60, 32], [0, 0, 1]]).expand(2, 3, 3), "baseline": torch.full((2,), 0.5)}
+    batch = {
+        "image": image,
+        "stereo": torch.rand_like(image),
+        "context": torch.rand(2, 2, 3, 64, 128),
+        "K": torch.tensor([[60.0, 0, 64], [0, 60, 32], [0, 0, 1]]).expand(2, 3, 3),
+        "baseline": torch.full((2,), 0.5),
+    }
     disparity = module(image)[0]
     reference, _ = module._pose_loss(batch, disparity)
     reference.backward()
@@ -160,19 +201,30 @@ class CountingDisparity(SmoothDisparity):
 
 
 def _frozen_module(depth_net: nn.Module, cache_mb: float) -> SuperDepthModule:
-    return SuperDepthModule(depth_net=depth_net, stereo_loss=StereoLoss(),
-                            optimizer=functools.partial(torch.optim.Adam, lr=1e-4), pose_net=PoseNet(num_context=2),
-                            multiview_loss=MultiViewLoss(alpha=0.05), stage="pose", freeze_depth=True,
-                            frozen_disparity_cache_mb=cache_mb)
+    return SuperDepthModule(
+        depth_net=depth_net,
+        stereo_loss=StereoLoss(),
+        optimizer=functools.partial(torch.optim.Adam, lr=1e-4),
+        pose_net=PoseNet(num_context=2),
+        multiview_loss=MultiViewLoss(alpha=0.05),
+        stage="pose",
+        freeze_depth=True,
+        frozen_disparity_cache_mb=cache_mb,
+    )
 
 
 def _indexed_batch(index: list[int], mirrored: list[bool], seed: int) -> dict[str, torch.Tensor]:
     generator = torch.Generator().manual_seed(seed)
     image = torch.rand(len(index), 3, 32, 64, generator=generator)
-    return {"image": image, "stereo": torch.rand(image.shape, generator=generator),
-            "context": torch.rand(len(index), 2, 3, 32, 64, generator=generator),
-            "K": torch.tensor([[40.0, 0, 32], [0, 40, 16], [0, 0, 1]]).expand(len(index), 3, 3),
-            "baseline": torch.full((len(index),), 0.5), "index": torch.tensor(index), "mirrored": torch.tensor(mirrored)}
+    return {
+        "image": image,
+        "stereo": torch.rand(image.shape, generator=generator),
+        "context": torch.rand(len(index), 2, 3, 32, 64, generator=generator),
+        "K": torch.tensor([[40.0, 0, 32], [0, 40, 16], [0, 0, 1]]).expand(len(index), 3, 3),
+        "baseline": torch.full((len(index),), 0.5),
+        "index": torch.tensor(index),
+        "mirrored": torch.tensor(mirrored),
+    }
 
 
 def test_frozen_disparity_is_computed_once_per_training_sample_and_reused_exactly():

@@ -34,8 +34,9 @@ def photos(tmp_path_factory) -> Path:
 
 
 def _cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "superdepth.predict", *args], capture_output=True, text=True,
-                          timeout=300, cwd=cwd)
+    return subprocess.run(
+        [sys.executable, "-m", "superdepth.predict", *args], capture_output=True, text=True, timeout=300, cwd=cwd
+    )
 
 
 def _one_error_line(result: subprocess.CompletedProcess) -> str:
@@ -69,8 +70,14 @@ def test_checkpoint_records_the_training_calibration(checkpoint):
 
 
 def test_predict_on_photographs_writes_png_and_metric_depth(checkpoint, photos, tmp_path):
-    result = _cli(f"checkpoint={checkpoint}", f"input={photos}", f"output_dir={tmp_path}", "progress_bar=false",
-                  "point_cloud=true", "batch_size=2")
+    result = _cli(
+        f"checkpoint={checkpoint}",
+        f"input={photos}",
+        f"output_dir={tmp_path}",
+        "progress_bar=false",
+        "point_cloud=true",
+        "batch_size=2",
+    )
     # The broken file is refused by name, the two photographs are still written, and the exit status says so.
     assert result.returncode == 1
     assert "broken.png" in result.stderr and "unreadable" in result.stderr
@@ -82,7 +89,10 @@ def test_predict_on_photographs_writes_png_and_metric_depth(checkpoint, photos, 
         assert depth.shape == shape and depth.dtype == np.float32
         assert np.isfinite(depth).all() and (depth > 0).all()
         header = (tmp_path / f"{name}.ply").read_bytes()[:200]
-        assert header.startswith(b"ply\nformat binary_little_endian") and f"element vertex {shape[0] * shape[1]}".encode() in header
+        assert (
+            header.startswith(b"ply\nformat binary_little_endian")
+            and f"element vertex {shape[0] * shape[1]}".encode() in header
+        )
     assert not (tmp_path / "broken_disp.png").exists()
     assert not (tmp_path / "corrupt").exists()
 
@@ -126,28 +136,35 @@ def test_output_names_keep_the_paths_below_the_folder_or_glob_base(same_stems, t
 
 def test_same_stem_side_by_side_is_refused_before_anything_is_written(checkpoint, same_stems, tmp_path):
     out = tmp_path / "out"
-    line = _one_error_line(_cli(f"checkpoint={checkpoint}", f"input={same_stems / 'side'}", f"output_dir={out}",
-                                cwd=tmp_path))
+    line = _one_error_line(
+        _cli(f"checkpoint={checkpoint}", f"input={same_stems / 'side'}", f"output_dir={out}", cwd=tmp_path)
+    )
     assert "input=" in line
     assert str(same_stems / "side" / "frame.png") in line and str(same_stems / "side" / "frame.jpg") in line
     assert not out.exists() and not (tmp_path / "predict.log").exists()
 
 
-@pytest.mark.parametrize(("overrides", "key"), [
-    pytest.param(["checkpoint={tmp}/nope.ckpt"], "checkpoint=", id="missing-checkpoint"),
-    pytest.param(["checkpoint=null"], "checkpoint=", id="no-checkpoint"),
-    pytest.param(["input={tmp}/nothing_here"], "input={tmp}/nothing_here", id="missing-input"),
-    pytest.param(["input={tmp}/*.gif"], "input={tmp}/*.gif", id="pattern-matches-nothing"),
-    pytest.param(["output_dir={tmp}/a_file"], "output_dir={tmp}/a_file", id="output-dir-is-a-file"),
-    pytest.param(["every_n_frames=0"], "every_n_frames=0", id="every-n-frames-zero"),
-    pytest.param(["max_frames=-3"], "max_frames=-3", id="max-frames-negative"),
-    pytest.param(["disp_range=[0.3,0.1]"], "disp_range=", id="disp-range-reversed"),
-])
+@pytest.mark.parametrize(
+    ("overrides", "key"),
+    [
+        pytest.param(["checkpoint={tmp}/nope.ckpt"], "checkpoint=", id="missing-checkpoint"),
+        pytest.param(["checkpoint=null"], "checkpoint=", id="no-checkpoint"),
+        pytest.param(["input={tmp}/nothing_here"], "input={tmp}/nothing_here", id="missing-input"),
+        pytest.param(["input={tmp}/*.gif"], "input={tmp}/*.gif", id="pattern-matches-nothing"),
+        pytest.param(["output_dir={tmp}/a_file"], "output_dir={tmp}/a_file", id="output-dir-is-a-file"),
+        pytest.param(["every_n_frames=0"], "every_n_frames=0", id="every-n-frames-zero"),
+        pytest.param(["max_frames=-3"], "max_frames=-3", id="max-frames-negative"),
+        pytest.param(["disp_range=[0.3,0.1]"], "disp_range=", id="disp-range-reversed"),
+    ],
+)
 def test_user_errors_are_one_line_and_create_nothing(checkpoint, same_stems, tmp_path, overrides, key):
     (tmp_path / "a_file").write_text("not a folder")
     out = tmp_path / "out"
-    args = {"checkpoint": f"checkpoint={checkpoint}", "input": f"input={same_stems / 'pair' / 'a'}",
-            "output_dir": f"output_dir={out}"}
+    args = {
+        "checkpoint": f"checkpoint={checkpoint}",
+        "input": f"input={same_stems / 'pair' / 'a'}",
+        "output_dir": f"output_dir={out}",
+    }
     for override in overrides:
         args[override.split("=")[0]] = override.format(tmp=tmp_path)
     line = _one_error_line(_cli(*args.values(), "progress_bar=false", cwd=tmp_path))
@@ -240,13 +257,17 @@ def test_every_n_frames_labels_frames_by_their_index_in_the_video(checkpoint, cl
     assert result["failed"] == {}
     assert _frame_files(out / "clip") == {f"clip_{i:06d}{s}" for i in (0, 2, 4) for s in ("_disp.png", "_depth.npy")}
     # The file named 000002 is the prediction for the video's third frame, not for the second one kept.
-    np.testing.assert_allclose(np.load(out / "clip" / "clip_000002_depth.npy"), np.load(out / "frame2_depth.npy"),
-                               rtol=1e-4)
-    capped = _predict(checkpoint, f"input={clip}", f"output_dir={tmp_path / 'capped'}", "every_n_frames=2",
-                      "max_frames=2")
+    np.testing.assert_allclose(
+        np.load(out / "clip" / "clip_000002_depth.npy"), np.load(out / "frame2_depth.npy"), rtol=1e-4
+    )
+    capped = _predict(
+        checkpoint, f"input={clip}", f"output_dir={tmp_path / 'capped'}", "every_n_frames=2", "max_frames=2"
+    )
     assert capped["failed"] == {}
     assert sorted(p.name for p in (tmp_path / "capped" / "clip").glob("*_disp.png")) == [
-        "clip_000000_disp.png", "clip_000002_disp.png"]
+        "clip_000000_disp.png",
+        "clip_000002_disp.png",
+    ]
 
 
 def test_truncated_video_keeps_the_frames_before_it_stopped(checkpoint, tmp_path):

@@ -284,8 +284,12 @@ def random_prims(rng, n, centre, spread) -> Primitives:
     m = len(lo)
     params = rng.uniform(0, 1, (m, scene.N_PARAMS))
     return Primitives(
-        np.array(lo), np.array(hi), np.array(kind, np.int8), np.array(axis, np.int8),
-        rng.integers(1, 10, m).astype(np.int16), params,
+        np.array(lo),
+        np.array(hi),
+        np.array(kind, np.int8),
+        np.array(axis, np.int8),
+        rng.integers(1, 10, m).astype(np.int16),
+        params,
     )
 
 
@@ -302,8 +306,12 @@ def test_noise_equals_reference():
         if n and trial == 3:
             footprint[0] = np.nan
         salt = rng.integers(0, 1 << 30, n).astype(float) if trial % 2 else int(rng.integers(1 << 30))
-        for kw in (dict(scale=0.12, octaves=3, footprint=footprint), dict(scale=3.0, octaves=5, footprint=footprint),
-                   dict(scale=3.0, octaves=4), dict(scale=1.5, octaves=3, footprint=0.01)):
+        for kw in (
+            dict(scale=0.12, octaves=3, footprint=footprint),
+            dict(scale=3.0, octaves=5, footprint=footprint),
+            dict(scale=3.0, octaves=4),
+            dict(scale=1.5, octaves=3, footprint=0.01),
+        ):
             assert same(noise.fractal_noise(x, y, salt, **kw), ref_fractal_noise(x, y, salt, **kw))
         ix, iy = np.floor(x), np.floor(y)
         assert same(noise.hash_to_unit(ix, iy, salt), ref_hash_to_unit(ix, iy, salt))
@@ -312,11 +320,15 @@ def test_noise_equals_reference():
     # Non-finite coordinates and 2-D input take the dense path.
     x = np.array([0.5, np.inf, -3.2, np.nan])
     with np.errstate(invalid="ignore"):
-        assert same(noise.fractal_noise(x, x, 7, scale=1.0, octaves=3, footprint=np.ones(4)),
-                    ref_fractal_noise(x, x, 7, scale=1.0, octaves=3, footprint=np.ones(4)))
+        assert same(
+            noise.fractal_noise(x, x, 7, scale=1.0, octaves=3, footprint=np.ones(4)),
+            ref_fractal_noise(x, x, 7, scale=1.0, octaves=3, footprint=np.ones(4)),
+        )
     grid = rng.normal(0, 50, (7, 9))
-    assert same(noise.fractal_noise(grid, grid.T[:1].T, 3, scale=2.0, octaves=3),
-                ref_fractal_noise(grid, grid.T[:1].T, 3, scale=2.0, octaves=3))
+    assert same(
+        noise.fractal_noise(grid, grid.T[:1].T, 3, scale=2.0, octaves=3),
+        ref_fractal_noise(grid, grid.T[:1].T, 3, scale=2.0, octaves=3),
+    )
 
 
 def test_row_helpers_equal_fancy_indexing():
@@ -418,12 +430,21 @@ def test_materials_equal_reference():
     facade_points[:, 2] = rng.uniform(0.15, 3.0, n)  # ground floor: doors
     for p in (points, facade_points):
         assert same(materials._facade(p, normals, params, footprint), ref_facade(p, normals, params, footprint))
-    slab = np.stack([points[:, 0] - rng.uniform(0, 6, n), points[:, 0] + rng.uniform(0, 6, n),
-                     points[:, 1] - rng.uniform(0, 6, n), points[:, 1] + rng.uniform(0, 6, n)], axis=1)
+    slab = np.stack(
+        [
+            points[:, 0] - rng.uniform(0, 6, n),
+            points[:, 0] + rng.uniform(0, 6, n),
+            points[:, 1] - rng.uniform(0, 6, n),
+            points[:, 1] + rng.uniform(0, 6, n),
+        ],
+        axis=1,
+    )
     side_params = params.copy()
     side_params[:, 4:8] = slab
-    assert same(materials._sidewalk(points, normals, side_params, footprint),
-                ref_sidewalk(points, normals, side_params, footprint))
+    assert same(
+        materials._sidewalk(points, normals, side_params, footprint),
+        ref_sidewalk(points, normals, side_params, footprint),
+    )
     road = points.copy()
     road[:, 2] = 0.0
     near_road = road[: n // 2, :2]  # within 9 m of a road centre line: lanes, parking lines, zebras

@@ -216,7 +216,8 @@ def test_poses_file_chains_to_the_driven_path(world):
         assert len((world / "odometry" / "sequences" / f"{index:02d}" / "times.txt").read_text().split()) == 4
         # The odometry images are the raw drive's images.
         assert (world / "odometry" / "sequences" / f"{index:02d}" / "image_2" / "000002.png").read_bytes() == (
-            drive / "image_02" / "data" / "0000000002.png").read_bytes()
+            drive / "image_02" / "data" / "0000000002.png"
+        ).read_bytes()
 
 
 def temporal_reconstruction_ratio(world: Path, index: int, frame: int, motion_sign: int) -> float:
@@ -249,8 +250,12 @@ def temporal_reconstruction_ratio(world: Path, index: int, frame: int, motion_si
     u0, v0 = np.floor(us[valid]).astype(int), np.floor(vs[valid]).astype(int)
     u1, v1 = np.minimum(u0 + 1, w - 1), np.minimum(v0 + 1, h - 1)
     a, b = (us[valid] - u0)[:, None], (vs[valid] - v0)[:, None]
-    sample = (source[v0, u0] * (1 - a) * (1 - b) + source[v0, u1] * a * (1 - b)
-              + source[v1, u0] * (1 - a) * b + source[v1, u1] * a * b)
+    sample = (
+        source[v0, u0] * (1 - a) * (1 - b)
+        + source[v0, u1] * a * (1 - b)
+        + source[v1, u0] * (1 - a) * b
+        + source[v1, u1] * a * b
+    )
     return float(np.abs(sample - target[valid]).mean() / np.abs(source[valid] - target[valid]).mean())
 
 
@@ -269,8 +274,10 @@ def test_same_seed_is_byte_identical_and_other_seed_differs(world, tmp_path):
     other = ensure_world(tmp_path / "other", **{**TINY, "seed": 1})
     name = f"raw/{DATE}/{DATE}_drive_0001_sync/image_02/data/0000000000.png"
     assert (other / name).read_bytes() != (world / name).read_bytes()
-    assert not np.array_equal(read_depth(other / name.replace("image_02/data", "proj_depth/groundtruth/image_02")),
-                              read_depth(world / name.replace("image_02/data", "proj_depth/groundtruth/image_02")))
+    assert not np.array_equal(
+        read_depth(other / name.replace("image_02/data", "proj_depth/groundtruth/image_02")),
+        read_depth(world / name.replace("image_02/data", "proj_depth/groundtruth/image_02")),
+    )
 
 
 def test_half_written_world_is_completed_not_used(world, tmp_path):
@@ -309,8 +316,9 @@ def test_odometry_option_adds_long_drives(odometry_world, world):
     for sequence in ("03", "04"):
         assert len(read_poses(root / "odometry" / "poses" / f"{sequence}.txt")) == 5
         assert len(list((root / "odometry" / "sequences" / sequence / "image_3").glob("*.png"))) == 5
-    splits = {s: (root / "splits" / "synthetic" / f"{s}_files.txt").read_text().splitlines()
-              for s in ("train", "val", "test")}
+    splits = {
+        s: (root / "splits" / "synthetic" / f"{s}_files.txt").read_text().splitlines() for s in ("train", "val", "test")
+    }
     # The first long drive is in the train split (every frame with both neighbours), as KITTI's Eigen train split
     # holds odometry sequences' drives; the second is in no split: the held-out odometry test sequence.
     long_train = [line for line in splits["train"] if line.startswith(f"{DATE}/{DATE}_drive_0004_sync ")]
@@ -415,14 +423,17 @@ def test_odometry_world_of_version_1_2_re_renders_only_its_long_drives(odometry_
     (target / "world.json").write_text(json.dumps(info))
     # What 1.2 wrote differently: other long-drive frames (and their odometry links, poses), splits without them.
     for drive in (3, 4):
-        for path in [*(target / "raw" / DATE / f"{DATE}_drive_{drive + 1:04d}_sync").rglob("*.png"),
-                     *(target / "odometry" / "sequences" / f"{drive:02d}").rglob("*.png")]:
+        for path in [
+            *(target / "raw" / DATE / f"{DATE}_drive_{drive + 1:04d}_sync").rglob("*.png"),
+            *(target / "odometry" / "sequences" / f"{drive:02d}").rglob("*.png"),
+        ]:
             path.write_bytes(b"a frame of generator 1.2")
         (target / "odometry" / "poses" / f"{drive:02d}.txt").write_text("1.2\n")
     train = target / "splits" / "synthetic" / "train_files.txt"
     train.write_text("".join(line + "\n" for line in train.read_text().splitlines() if "drive_0004" not in line))
-    depth_images = sorted(path for d in range(3)
-                          for path in (target / "raw" / DATE / f"{DATE}_drive_{d + 1:04d}_sync").rglob("*.png"))
+    depth_images = sorted(
+        path for d in range(3) for path in (target / "raw" / DATE / f"{DATE}_drive_{d + 1:04d}_sync").rglob("*.png")
+    )
     before = [image.stat().st_ino for image in depth_images]
     # Another count of long drives is another world: refused, naming the parameter, and nothing is touched.
     files = tree_digest(target)
@@ -448,11 +459,13 @@ def test_odometry_drives_sets_the_number_of_long_drives(three_long_world, odomet
     assert info["drives"] == names and info["frames_per_drive"] == [2, 2, 2, 5, 5, 5]
     assert info["splits"] == {"train": [names[0], names[3], names[4]], "val": [names[1]], "test": [names[2]]}
     assert info["odometry_sequences"] == {f"{d:02d}": names[d] for d in range(6)}
-    splits = {s: (root / "splits" / "synthetic" / f"{s}_files.txt").read_text().splitlines()
-              for s in ("train", "val", "test")}
+    splits = {
+        s: (root / "splits" / "synthetic" / f"{s}_files.txt").read_text().splitlines() for s in ("train", "val", "test")
+    }
     # The long drives' train frames keep both neighbours; the 2-frame depth drives list every frame.
-    assert splits["train"] == ([f"{DATE}/{names[0]} {k} l" for k in (0, 1)]
-                               + [f"{DATE}/{names[d]} {k} l" for d in (3, 4) for k in (1, 2, 3)])
+    assert splits["train"] == (
+        [f"{DATE}/{names[0]} {k} l" for k in (0, 1)] + [f"{DATE}/{names[d]} {k} l" for d in (3, 4) for k in (1, 2, 3)]
+    )
     assert splits["val"] == [f"{DATE}/{names[1]} {k} l" for k in (0, 1)]
     assert splits["test"] == [f"{DATE}/{names[2]} {k} l" for k in (0, 1)]
     assert not any(names[5] in line for lines in splits.values() for line in lines)
@@ -474,7 +487,8 @@ def test_odometry_drives_sets_the_number_of_long_drives(three_long_world, odomet
         assert len((sequence / "times.txt").read_text().split()) == frames
         assert len(list((sequence / "image_3").glob("*.png"))) == frames
         assert (sequence / "image_2" / "000001.png").read_bytes() == (
-            root / "raw" / DATE / names[drive] / "image_02" / "data" / "0000000001.png").read_bytes()
+            root / "raw" / DATE / names[drive] / "image_02" / "data" / "0000000001.png"
+        ).read_bytes()
 
     # A third long drive adds drive 6 (sequence 05) and changes nothing else but world.json and the splits.
     two, three = tree_digest(odometry_world), tree_digest(root)
@@ -482,7 +496,8 @@ def test_odometry_drives_sets_the_number_of_long_drives(three_long_world, odomet
     assert added and not added & set(two)
     rewritten = {"world.json", "splits/synthetic/train_files.txt"}
     assert {k: v for k, v in three.items() if k not in added | rewritten} == {
-        k: v for k, v in two.items() if k not in rewritten}
+        k: v for k, v in two.items() if k not in rewritten
+    }
     with pytest.raises(WorldError, match="odometry_drives=3.*odometry_drives=2"):
         ensure_world(root, **ODOMETRY_TINY)
     with pytest.raises(WorldError, match="odometry_drives=2.*odometry_drives=3"):
@@ -512,8 +527,11 @@ def test_fewer_than_two_long_drives_are_refused(tmp_path, capsys):
     from superdepth.data.synthetic.world import WorldSpec
 
     for bad in (1, 0, -1):
-        with pytest.raises(ValueError, match=r"odometry_drives must be >= 2 \(at least one long drive in the train "
-                           r"split and one held out as the odometry test sequence\), got " + str(bad)):
+        with pytest.raises(
+            ValueError,
+            match=r"odometry_drives must be >= 2 \(at least one long drive in the train "
+            r"split and one held out as the odometry test sequence\), got " + str(bad),
+        ):
             ensure_world(tmp_path / "one", **{**ODOMETRY_TINY, "odometry_drives": bad})
     assert not (tmp_path / "one").exists()
     for wrong in (2.0, True, "3"):
@@ -531,9 +549,29 @@ def test_cli_odometry_drives_flag(tmp_path):
     from superdepth.data.synthetic.cli import build_parser
 
     assert build_parser().parse_args(["--out", "x"]).odometry_drives == 4
-    assert synth_main(["--out", str(tmp_path / "cli"), "--drives", "3", "--frames", "1", "--width", "32",
-                       "--height", "16", "--odometry", "--odometry-frames", "2", "--odometry-drives", "3",
-                       "--no-progress"]) == 0
+    assert (
+        synth_main(
+            [
+                "--out",
+                str(tmp_path / "cli"),
+                "--drives",
+                "3",
+                "--frames",
+                "1",
+                "--width",
+                "32",
+                "--height",
+                "16",
+                "--odometry",
+                "--odometry-frames",
+                "2",
+                "--odometry-drives",
+                "3",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     info = json.loads((tmp_path / "cli" / "world.json").read_text())
     assert info["complete"] is True and info["spec"]["odometry_drives"] == 3
     assert info["frames_per_drive"] == [1, 1, 1, 2, 2, 2]
@@ -574,8 +612,9 @@ def test_preview_draws_each_drive_on_the_worlds_own_poses():
     assert not np.allclose(preview_poses(spec, 11, 0)[1], drive_path(0, 11, 30)[1])
     with pytest.raises(ValueError, match="drive must be 0 .. 11"):
         check_drive_frame(spec, 12, 0)
-    np.testing.assert_array_equal(preview_poses(preview_spec(odometry_drives=3, odometry_frames=30), 12, 0),
-                                  long_drive_path(0, 12, 30))
+    np.testing.assert_array_equal(
+        preview_poses(preview_spec(odometry_drives=3, odometry_frames=30), 12, 0), long_drive_path(0, 12, 30)
+    )
     with pytest.raises(ValueError, match="frame must be 0 .. 39 for drive 8"):
         check_drive_frame(spec, 8, 40)
     with pytest.raises(SystemExit):
@@ -656,8 +695,24 @@ def test_thin_structures_in_the_test_split_at_default_size():
 
 
 def test_cli_renders_and_rejects_bad_arguments(tmp_path, capsys):
-    assert synth_main(["--out", str(tmp_path / "cli"), "--drives", "3", "--frames", "1", "--width", "32",
-                       "--height", "16", "--no-progress"]) == 0
+    assert (
+        synth_main(
+            [
+                "--out",
+                str(tmp_path / "cli"),
+                "--drives",
+                "3",
+                "--frames",
+                "1",
+                "--width",
+                "32",
+                "--height",
+                "16",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert (tmp_path / "cli" / "world.json").exists()
     with pytest.raises(SystemExit):
         synth_main(["--out", str(tmp_path / "cli2"), "--width", "-4"])
@@ -778,6 +833,7 @@ def test_stopped_frames_are_rendered_once_with_the_bytes_of_a_full_render(tmp_pa
         def wrapped(*args, **kwargs):
             calls[name] += 1
             return function(*args, **kwargs)
+
         return wrapped
 
     monkeypatch.setattr(world_module, "render_frame", counting("render_frame", world_module.render_frame))
@@ -789,8 +845,13 @@ def test_stopped_frames_are_rendered_once_with_the_bytes_of_a_full_render(tmp_pa
     expected = {}
     for k in range(5):
         frame = render_frame(scene, rig, poses[k], spec.sensor, np.random.default_rng([0, 5 << 20, 0, k]), right_gain)
-        expected[k] = [kf.png_bytes(frame.left), kf.png_bytes(frame.right), kf.velodyne_bytes(frame.lidar),
-                       kf.depth_png_bytes(frame.depth_left), kf.depth_png_bytes(frame.depth_right)]
+        expected[k] = [
+            kf.png_bytes(frame.left),
+            kf.png_bytes(frame.right),
+            kf.velodyne_bytes(frame.lidar),
+            kf.depth_png_bytes(frame.depth_left),
+            kf.depth_png_bytes(frame.depth_right),
+        ]
     for todo, renders in (([0, 1, 2, 3, 4], (2, 1)), ([2, 3, 4], (1, 1)), ([3], (1, 0))):
         calls.update(render_frame=0, noise_free=0)
         root = tmp_path / "-".join(map(str, todo))

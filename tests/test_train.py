@@ -90,14 +90,14 @@ def test_one_training_step_per_upsampler(cache, upsampler):
     loss.backward()
     grads = [p.grad for p in module.depth_net.parameters() if p.grad is not None]
     assert grads and all(torch.isfinite(g).all() for g in grads)
-    branch_grads = [p.grad.abs().sum() for n, p in module.depth_net.named_parameters() if "disp" in n and p.grad is not None]
+    branch_grads = [
+        p.grad.abs().sum() for n, p in module.depth_net.named_parameters() if "disp" in n and p.grad is not None
+    ]
     assert branch_grads and sum(branch_grads) > 0
 
 
 def test_one_training_step_of_the_pose_stage(cache):
-    cfg = compose_train(
-        tiny_overrides(cache, "experiment=paper_pose", "data=synthetic", "init_from=null")
-    )
+    cfg = compose_train(tiny_overrides(cache, "experiment=paper_pose", "data=synthetic", "init_from=null"))
     datamodule, module = _datamodule_and_module(cfg)
     batch = next(iter(datamodule.train_dataloader()))
     assert batch["context"].shape[1] == 2
@@ -207,7 +207,9 @@ def test_resume_from_last_continues_at_the_saved_step_with_identical_state(cache
     # Same data order and same optimiser state: the resumed run ends with the same weights and Adam moments.
     for name, tensor in straight["state_dict"].items():
         torch.testing.assert_close(resumed["state_dict"][name], tensor, rtol=1e-5, atol=1e-6)
-    for a, b in zip(straight["optimizer_states"][0]["state"].values(), resumed["optimizer_states"][0]["state"].values()):
+    for a, b in zip(
+        straight["optimizer_states"][0]["state"].values(), resumed["optimizer_states"][0]["state"].values()
+    ):
         torch.testing.assert_close(a["exp_avg"], b["exp_avg"], rtol=1e-4, atol=1e-7)
     assert straight["lr_schedulers"] == resumed["lr_schedulers"]
 

@@ -38,8 +38,17 @@ def _sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
-def measure(upsampler: str, width: int, height: int, batch: int, precision: str, channels_last: bool,
-            steps: int, warmup: int, device: str) -> dict[str, Any]:
+def measure(
+    upsampler: str,
+    width: int,
+    height: int,
+    batch: int,
+    precision: str,
+    channels_last: bool,
+    steps: int,
+    warmup: int,
+    device: str,
+) -> dict[str, Any]:
     """One setting, in this process."""
     # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
     import torch
@@ -161,14 +170,25 @@ def main(argv: list[str] | None = None) -> int:
         for upsampler in args.upsamplers:
             for precision in args.precisions:
                 for cl in args.channels_last:
-                    settings.append(dict(upsampler=upsampler, width=width, height=height, batch=args.batch,
-                                         precision=precision, channels_last=cl == "on", steps=args.steps,
-                                         warmup=args.warmup, device=device))
+                    settings.append(
+                        dict(
+                            upsampler=upsampler,
+                            width=width,
+                            height=height,
+                            batch=args.batch,
+                            precision=precision,
+                            channels_last=cl == "on",
+                            steps=args.steps,
+                            warmup=args.warmup,
+                            device=device,
+                        )
+                    )
 
     rows = []
     for setting in track(settings, description="benchmarking"):
-        result = subprocess.run([sys.executable, "-m", "superdepth.bench", "--one", json.dumps(setting)],
-                                capture_output=True, text=True)
+        result = subprocess.run(
+            [sys.executable, "-m", "superdepth.bench", "--one", json.dumps(setting)], capture_output=True, text=True
+        )
         if result.returncode != 0:
             print(f"setting {setting} failed:\n{result.stderr[-2000:]}", file=sys.stderr)
             continue

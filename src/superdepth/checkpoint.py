@@ -64,15 +64,21 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         # (e.g. "invalid load key") are damaged files. Its advice to load with weights_only=False is left out.
         named = re.search(r"GLOBAL (\S+)", str(err))
         if named is None:
-            detail = next((line.strip() for line in str(err).splitlines() if "Unsupported" in line), "unpickling failed")
-            raise CorruptCheckpointError(f"checkpoint {path}: unreadable, truncated or not a checkpoint ({detail})") from None
+            detail = next(
+                (line.strip() for line in str(err).splitlines() if "Unsupported" in line), "unpickling failed"
+            )
+            raise CorruptCheckpointError(
+                f"checkpoint {path}: unreadable, truncated or not a checkpoint ({detail})"
+            ) from None
         raise CheckpointError(
             f"checkpoint {path}: refused. It contains objects that are not plain tensors and containers (it names "
             f"{named.group(1)}), so loading it could run code; superdepth only loads data checkpoints"
         ) from None
     except (RuntimeError, EOFError, OSError, ValueError) as err:
         first_line = str(err).splitlines()[0].split(". ")[0] if str(err) else type(err).__name__
-        raise CorruptCheckpointError(f"checkpoint {path}: unreadable, truncated or not a checkpoint ({first_line})") from None
+        raise CorruptCheckpointError(
+            f"checkpoint {path}: unreadable, truncated or not a checkpoint ({first_line})"
+        ) from None
     if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
         raise CorruptCheckpointError(f"checkpoint {path}: not a Lightning checkpoint (no 'state_dict' entry)")
     return checkpoint
@@ -117,7 +123,9 @@ def load_module(path: str | Path, map_location: str | torch.device = "cpu") -> t
     return module, cfg
 
 
-def initialise_from_checkpoint(module: torch.nn.Module, path: str | Path, required_prefix: str = "depth_net.") -> list[str]:
+def initialise_from_checkpoint(
+    module: torch.nn.Module, path: str | Path, required_prefix: str = "depth_net."
+) -> list[str]:
     """Start a new stage from another run's weights (``init_from=``): not a resume, the optimiser starts fresh.
 
     Every parameter of ``module`` that the checkpoint holds with the same shape is loaded; all of those under

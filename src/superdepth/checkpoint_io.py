@@ -104,7 +104,9 @@ def remove_stale_partials(ckpt_dir: str | Path) -> list[Path]:
     return stale
 
 
-def choose_resume_checkpoint(ckpt_dir: str | Path, is_readable: Callable[[Path], str | None]) -> tuple[Path, str | None]:
+def choose_resume_checkpoint(
+    ckpt_dir: str | Path, is_readable: Callable[[Path], str | None]
+) -> tuple[Path, str | None]:
     """The checkpoint ``ckpt_path=last`` resumes from: ``last.ckpt``, or ``last-previous.ckpt`` when the
     former is missing or unreadable.
 
@@ -125,8 +127,10 @@ def choose_resume_checkpoint(ckpt_dir: str | Path, is_readable: Callable[[Path],
         if problem is None:
             note = None
             if candidate == previous:
-                note = (f"{last} is {problems[last]}: resuming from {previous}, the checkpoint written before it "
-                        "(the steps since are trained again)")
+                note = (
+                    f"{last} is {problems[last]}: resuming from {previous}, the checkpoint written before it "
+                    "(the steps since are trained again)"
+                )
             return candidate, note
         problems[candidate] = problem
     raise ValueError("; ".join(f"{path}: {why}" for path, why in problems.items()))

@@ -51,19 +51,23 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
     """Score a checkpoint (or a predictions file) on the test split; returns what ``depth_metrics.json`` holds."""
     # superdepth.data.kitti pulls in kornia (~0.3 s): kept off the start-up of superdepth-eval
     from superdepth.data.kitti.gt_npz import read_gt_npz_item
+
     # superdepth.metrics pulls in torchmetrics (~1.4 s): kept off the start-up of superdepth-eval
     from superdepth.metrics.depth import DepthMetrics
 
     if (cfg.checkpoint is None) == (cfg.predictions is None):
         raise ConfigError("evaluate: give exactly one of checkpoint=PATH and predictions=PATH.npz")
     device = resolve_device(cfg.get("device"))
-    module, run_cfg = (load_module(cfg.checkpoint, map_location=device) if cfg.checkpoint is not None else (None, None))
+    module, run_cfg = load_module(cfg.checkpoint, map_location=device) if cfg.checkpoint is not None else (None, None)
     datamodule = hydra.utils.instantiate(evaluation_data_config(cfg, run_cfg))
     datamodule.prepare_data()
     datamodule.setup("test")
     metric = DepthMetrics(
-        min_depth=float(cfg.min_depth), max_depth=float(cfg.max_depth), crop=cfg.crop,
-        median_scaling=bool(cfg.median_scaling), sync_on_compute=False,
+        min_depth=float(cfg.min_depth),
+        max_depth=float(cfg.max_depth),
+        crop=cfg.crop,
+        median_scaling=bool(cfg.median_scaling),
+        sync_on_compute=False,
     )
     loader = datamodule.test_dataloader()
     if module is not None:
@@ -88,8 +92,11 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
     result = {
         "metrics": values,
         "protocol": {
-            "crop": cfg.crop, "min_depth": float(cfg.min_depth), "max_depth": float(cfg.max_depth),
-            "median_scaling": bool(cfg.median_scaling), "post_process": bool(cfg.post_process),
+            "crop": cfg.crop,
+            "min_depth": float(cfg.min_depth),
+            "max_depth": float(cfg.max_depth),
+            "median_scaling": bool(cfg.median_scaling),
+            "post_process": bool(cfg.post_process),
         },
         "source": str(cfg.checkpoint if cfg.checkpoint is not None else cfg.predictions),
         "name": cfg.name,

@@ -130,8 +130,9 @@ def write_kitti_poses(path: str | Path, poses: np.ndarray) -> Path:
     return path
 
 
-def plot_trajectory(path: str | Path, gt: np.ndarray, pred: np.ndarray, title: str,
-                    baseline: np.ndarray | None = None) -> Path:
+def plot_trajectory(
+    path: str | Path, gt: np.ndarray, pred: np.ndarray, title: str, baseline: np.ndarray | None = None
+) -> Path:
     """Top-down view (x right, z forward, metres) of ``(N, 4, 4)`` ground-truth and predicted poses, and of the
     constant-velocity ``baseline`` when given (dashed), as a PNG."""
     # Here, not at the top: importing this module must not switch matplotlib's backend, and superdepth-eval
@@ -147,8 +148,14 @@ def plot_trajectory(path: str | Path, gt: np.ndarray, pred: np.ndarray, title: s
     axes.plot(gt[:, 0, 3], gt[:, 2, 3], color="black", linewidth=1.5, label="ground truth")
     axes.plot(pred[:, 0, 3], pred[:, 2, 3], color="tab:red", linewidth=1.2, label="prediction")
     if baseline is not None:
-        axes.plot(baseline[:, 0, 3], baseline[:, 2, 3], color="tab:blue", linewidth=1.0, linestyle="--",
-                  label="constant velocity")
+        axes.plot(
+            baseline[:, 0, 3],
+            baseline[:, 2, 3],
+            color="tab:blue",
+            linewidth=1.0,
+            linestyle="--",
+            label="constant velocity",
+        )
     axes.plot([gt[0, 0, 3]], [gt[0, 2, 3]], marker="o", color="black", linestyle="none", label="start")
     axes.set_xlabel("x (m)")
     axes.set_ylabel("z (m)")
@@ -183,6 +190,7 @@ def odometry_table_markdown(result: Mapping[str, Any], name: str = "model") -> s
     """Table 2 layout: one row per sequence, then the train / test / overall averages (rows without sequences
     are left out); the model's columns, then the constant-velocity baseline's (``const. vel.``) when it was
     scored, and a note on the baseline's motion or why it was skipped."""
+
     def cell(value: float | None) -> str:
         return "–" if value is None else f"{value:.2f}"
 
@@ -217,10 +225,12 @@ def constant_velocity_note(result: Mapping[str, Any]) -> str:
         reason = (result.get("baselines_skipped") or {}).get(CONSTANT_VELOCITY, "not computed")
         return f"Constant-velocity baseline: skipped ({reason})."
     motion = baseline["motion"]
-    return (f"Constant-velocity baseline (const. vel.): the mean ground-truth frame-to-frame motion of train "
-            f"sequence(s) {', '.join(motion['train_sequences'])} ({motion['steps']} steps: "
-            f"{motion['speed_m_per_frame']:.3f} m and {motion['rotation_angle_deg']:.3f}° per frame), applied at "
-            f"every frame.")
+    return (
+        f"Constant-velocity baseline (const. vel.): the mean ground-truth frame-to-frame motion of train "
+        f"sequence(s) {', '.join(motion['train_sequences'])} ({motion['steps']} steps: "
+        f"{motion['speed_m_per_frame']:.3f} m and {motion['rotation_angle_deg']:.3f}° per frame), applied at "
+        f"every frame."
+    )
 
 
 def _sequence_name(sequence: str | int) -> str:
@@ -270,9 +280,13 @@ def _warn_other_world(data: DictConfig, run_cfg: DictConfig | None) -> None:
         return
     evaluated, trained = str(data.world_root), str(run_cfg.data.world_root)
     if evaluated != trained:
-        log.warning("the checkpoint was trained on the synthetic world in %s, but data= reads the one in %s: give "
-                    "the training run's data.world.* overrides (e.g. data.world.odometry_frames=...) to score "
-                    "the drives it was trained on", trained, evaluated)
+        log.warning(
+            "the checkpoint was trained on the synthetic world in %s, but data= reads the one in %s: give "
+            "the training run's data.world.* overrides (e.g. data.world.odometry_frames=...) to score "
+            "the drives it was trained on",
+            trained,
+            evaluated,
+        )
 
 
 def _pose_stage_module(module: Any, path: str) -> Any:
@@ -306,19 +320,25 @@ def predict_trajectory(
 
     offsets = [int(o) for o in context_offsets]
     if len(offsets) != pose_net.num_context:
-        raise ValueError(
-            f"context_offsets {offsets} do not match the pose net's num_context={pose_net.num_context}"
-        )
+        raise ValueError(f"context_offsets {offsets} do not match the pose net's num_context={pose_net.num_context}")
     frames = sequence.frames
     if len(frames) < 2 or frames != list(range(len(frames))):
-        raise ValueError(f"sequence {sequence.name}: frames must be 0 .. N-1 (N >= 2) without gaps, got "
-                         f"{len(frames)} frames" + (f" from {frames[0]} to {frames[-1]}" if frames else ""))
+        raise ValueError(
+            f"sequence {sequence.name}: frames must be 0 .. N-1 (N >= 2) without gaps, got "
+            f"{len(frames)} frames" + (f" from {frames[0]} to {frames[-1]}" if frames else "")
+        )
     dataset = KittiOdometryDataset(
-        sequence.layout.root, sequences=[sequence.name], height=height, width=width,
-        context_offsets=offsets, edge_policy="drop", flip_probability=0.0,
+        sequence.layout.root,
+        sequences=[sequence.name],
+        height=height,
+        width=width,
+        context_offsets=offsets,
+        edge_policy="drop",
+        flip_probability=0.0,
     )
-    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=num_workers,
-                        collate_fn=collate_samples)
+    loader = DataLoader(
+        dataset, batch_size=batch_size, shuffle=False, num_workers=num_workers, collate_fn=collate_samples
+    )
     batches = track(loader, description=f"sequence {sequence.name}", disable=not progress)
     camera2 = predict_sequence_poses(pose_net, batches, offsets, len(frames))
     # The pose net sees the left colour camera (2); the poses files and the devkit use camera 0.
@@ -412,8 +432,10 @@ def constant_velocity_motion(
         return None, "the data config has no train_sequences"
     relative, used, missing = training_motions(root, names)
     if not used:
-        return None, (f"no train sequence has ground-truth poses with two or more frames (train_sequences "
-                      f"{', '.join(names)}; no {Path(root) / 'poses'}/XX.txt for {', '.join(missing) or 'none'})")
+        return None, (
+            f"no train sequence has ground-truth poses with two or more frames (train_sequences "
+            f"{', '.join(names)}; no {Path(root) / 'poses'}/XX.txt for {', '.join(missing) or 'none'})"
+        )
     motion = mean_motion(relative)
     angle = float(np.arccos(np.clip((np.trace(motion[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
     skew = motion[:3, :3] - motion[:3, :3].T
@@ -432,8 +454,9 @@ def constant_velocity_motion(
     return record, None
 
 
-def _trajectory_scores(gt: np.ndarray, pred: np.ndarray, lengths: Sequence[float], step: int, align: str,
-                       segments: bool) -> dict[str, Any]:
+def _trajectory_scores(
+    gt: np.ndarray, pred: np.ndarray, lengths: Sequence[float], step: int, align: str, segments: bool
+) -> dict[str, Any]:
     """t_rel / r_rel (``None`` unless ``segments``), segment counts and ATE of one ``(N, 4, 4)`` prediction."""
     # superdepth.metrics pulls in torchmetrics (~1.4 s): kept off the start-up of superdepth-eval
     from superdepth.metrics.odometry import absolute_trajectory_error, kitti_odometry_errors
@@ -444,9 +467,12 @@ def _trajectory_scores(gt: np.ndarray, pred: np.ndarray, lengths: Sequence[float
         errors = {"t_rel": None, "r_rel": None, "num_segments": 0, "per_length": {}}
     ate = absolute_trajectory_error(gt, pred, alignment=align)
     return {
-        "t_rel": errors["t_rel"], "r_rel": errors["r_rel"], "num_segments": errors["num_segments"],
+        "t_rel": errors["t_rel"],
+        "r_rel": errors["r_rel"],
+        "num_segments": errors["num_segments"],
         "per_length": {str(k): v for k, v in errors["per_length"].items()},
-        "ate": ate["rmse"], "ate_stats": ate,
+        "ate": ate["rmse"],
+        "ate_stats": ate,
     }
 
 
@@ -499,13 +525,14 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
     """
     # superdepth.data.kitti pulls in kornia (~0.3 s): kept off the start-up of superdepth-eval
     from superdepth.data.kitti.odometry import OdometrySequence
+
     # superdepth.metrics pulls in torchmetrics (~1.4 s): kept off the start-up of superdepth-eval
     from superdepth.metrics.odometry import relative_to_first
 
     if (cfg.checkpoint is None) == (cfg.predictions is None):
         raise ConfigError("evaluate: give exactly one of checkpoint=PATH and predictions=FOLDER (of XX.txt poses)")
     device = resolve_device(cfg.get("device"))
-    module, run_cfg = (load_module(cfg.checkpoint, map_location=device) if cfg.checkpoint is not None else (None, None))
+    module, run_cfg = load_module(cfg.checkpoint, map_location=device) if cfg.checkpoint is not None else (None, None)
     if module is not None:
         _pose_stage_module(module, str(cfg.checkpoint))
     predictions = Path(cfg.predictions).expanduser() if cfg.predictions is not None else None
@@ -532,8 +559,14 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
         gt = relative_to_first(sequence.layout.cam0_poses(name))
         if module is not None:
             pred = predict_trajectory(
-                module.pose_net, sequence, run_cfg.data.context_offsets, datamodule.height, datamodule.width,
-                batch_size=int(cfg.batch_size), num_workers=int(cfg.num_workers), progress=bool(cfg.progress_bar),
+                module.pose_net,
+                sequence,
+                run_cfg.data.context_offsets,
+                datamodule.height,
+                datamodule.width,
+                batch_size=int(cfg.batch_size),
+                num_workers=int(cfg.num_workers),
+                progress=bool(cfg.progress_bar),
             )
             if len(pred) != len(gt):
                 raise ValueError(f"sequence {name}: {len(sequence.frames)} images but {len(gt)} ground-truth poses")
@@ -542,35 +575,54 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
         length = float(np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1).sum())
         scored = length > min(lengths)
         if not scored:
-            log.warning("sequence %s: %.1f m is not longer than the shortest segment (%g m); no t_rel / r_rel",
-                        name, length, min(lengths))
-        sequences[name] = {"role": role, "frames": int(len(gt)), "length_m": length,
-                           **_trajectory_scores(gt, pred, lengths, step, align, scored)}
+            log.warning(
+                "sequence %s: %.1f m is not longer than the shortest segment (%g m); no t_rel / r_rel",
+                name,
+                length,
+                min(lengths),
+            )
+        sequences[name] = {
+            "role": role,
+            "frames": int(len(gt)),
+            "length_m": length,
+            **_trajectory_scores(gt, pred, lengths, step, align, scored),
+        }
         ground_truth[name], predicted[name] = (role, gt, scored), pred
         write_kitti_poses(output_dir / "trajectories" / f"{name}.txt", pred)
 
     baseline, skipped, baseline_poses = constant_velocity_baseline(
-        datamodule.root, train_sequences, ground_truth, lengths, step, align)
+        datamodule.root, train_sequences, ground_truth, lengths, step, align
+    )
     if baseline is None:
         log.warning("constant-velocity baseline skipped: %s", skipped)
     for name, baseline_trajectory in baseline_poses.items():
         write_kitti_poses(output_dir / "baselines" / CONSTANT_VELOCITY / f"{name}.txt", baseline_trajectory)
     if cfg.plots:
         for name, (role, gt, _) in ground_truth.items():
-            plot_trajectory(output_dir / "plots" / f"{name}.png", gt, predicted[name], f"sequence {name} ({role})",
-                            baseline=baseline_poses.get(name))
+            plot_trajectory(
+                output_dir / "plots" / f"{name}.png",
+                gt,
+                predicted[name],
+                f"sequence {name} ({role})",
+                baseline=baseline_poses.get(name),
+            )
 
     result = {
         "task": "odometry",
         "name": cfg.name,
         "source": str(cfg.checkpoint if cfg.checkpoint is not None else predictions),
         "protocol": {
-            "segment_lengths": lengths, "segment_step": step, "align": align,
+            "segment_lengths": lengths,
+            "segment_step": step,
+            "align": align,
             "units": {"t_rel": "%", "r_rel": "deg / 100 m", "ate": "m (RMSE)", "length_m": "m"},
             "frame": "camera 0 (poses/XX.txt), relative to the first frame",
         },
-        "data": {"root": str(datamodule.root), "train_sequences": [_sequence_name(s) for s in train_sequences],
-                 "test_sequences": [_sequence_name(s) for s in test_sequences]},
+        "data": {
+            "root": str(datamodule.root),
+            "train_sequences": [_sequence_name(s) for s in train_sequences],
+            "test_sequences": [_sequence_name(s) for s in test_sequences],
+        },
         "sequences": sequences,
         "averages": _averages(sequences),
         "baselines": {CONSTANT_VELOCITY: baseline},
@@ -580,8 +632,11 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
         for key, label in AVERAGE_ROWS:
             average = baseline["averages"][key]
             if average["sequences"]:
-                log.info("constant-velocity baseline, %s: t_rel %s r_rel %s ate %s", label,
-                         *(("-" if average[k] is None else f"{average[k]:.4f}") for k in ("t_rel", "r_rel", "ate")))
+                log.info(
+                    "constant-velocity baseline, %s: t_rel %s r_rel %s ate %s",
+                    label,
+                    *(("-" if average[k] is None else f"{average[k]:.4f}") for k in ("t_rel", "r_rel", "ate")),
+                )
     create_output_dir(output_dir)
     (output_dir / "odometry_metrics.json").write_text(json.dumps(result, indent=2) + "\n")
     (output_dir / "odometry_table.md").write_text(odometry_table_markdown(result, str(cfg.name)))

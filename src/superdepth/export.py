@@ -90,8 +90,14 @@ def export(cfg: DictConfig) -> dict[str, Any]:
     generator = torch.Generator().manual_seed(0)
     example = torch.rand(1, 3, height, width, generator=generator)
     probes = torch.rand(int(cfg.check_batches), 3, height, width, generator=generator)
-    report: dict[str, Any] = {"checkpoint": str(cfg.checkpoint), "height": height, "width": width,
-                              "atol": float(cfg.atol), "rtol": float(cfg.rtol), "files": {}}
+    report: dict[str, Any] = {
+        "checkpoint": str(cfg.checkpoint),
+        "height": height,
+        "width": width,
+        "atol": float(cfg.atol),
+        "rtol": float(cfg.rtol),
+        "files": {},
+    }
     with warnings.catch_warnings():
         # Tracing fixes the input size; the shape checks it warns about are constant for that size.
         warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)
@@ -100,8 +106,9 @@ def export(cfg: DictConfig) -> dict[str, Any]:
     return report
 
 
-def _export_variants(cfg: DictConfig, module: Any, example: torch.Tensor, probes: torch.Tensor,
-                     output_dir: Path, report: dict[str, Any]) -> None:
+def _export_variants(
+    cfg: DictConfig, module: Any, example: torch.Tensor, probes: torch.Tensor, output_dir: Path, report: dict[str, Any]
+) -> None:
     atol, rtol = report["atol"], report["rtol"]
     for variant in cfg.variants:
         net = _variant_module(module, variant)
@@ -112,9 +119,16 @@ def _export_variants(cfg: DictConfig, module: Any, example: torch.Tensor, probes
 
             path = output_dir / f"superdepth_{variant}.onnx"
             # The legacy (TorchScript-based) exporter: the dynamo exporter needs onnxscript, not a dependency.
-            torch.onnx.export(net, (example,), str(path), dynamo=False, opset_version=int(cfg.opset),
-                              input_names=["image"], output_names=["disparity"],
-                              dynamic_axes={"image": {0: "batch"}, "disparity": {0: "batch"}})
+            torch.onnx.export(
+                net,
+                (example,),
+                str(path),
+                dynamo=False,
+                opset_version=int(cfg.opset),
+                input_names=["image"],
+                output_names=["disparity"],
+                dynamic_axes={"image": {0: "batch"}, "disparity": {0: "batch"}},
+            )
             session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
             got = torch.from_numpy(session.run(None, {"image": probes.numpy()})[0])
             report["files"][str(path)] = _check(str(path), got, expected, atol, rtol)

@@ -47,7 +47,9 @@ class FrozenDisparityCache:
     def keys(index: torch.Tensor, mirrored: torch.Tensor) -> list[tuple[int, bool]]:
         """``(B,)`` dataset indices and ``(B,)`` mirrored flags -> the batch's keys."""
         if index.shape != mirrored.shape or index.dim() != 1:
-            raise ValueError(f"index and mirrored must both be (B,), got {tuple(index.shape)} and {tuple(mirrored.shape)}")
+            raise ValueError(
+                f"index and mirrored must both be (B,), got {tuple(index.shape)} and {tuple(mirrored.shape)}"
+            )
         return list(zip((int(i) for i in index.tolist()), (bool(m) for m in mirrored.tolist())))
 
     def lookup(self, keys: Sequence[tuple[int, bool]]) -> list[torch.Tensor | None]:

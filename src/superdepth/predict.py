@@ -152,7 +152,8 @@ def output_prefixes(spec: str, files: list[Path], output_dir: Path) -> dict[Path
         if key in first_with:
             raise ConfigError(
                 f"input={spec}: {first_with[key]} and {file} would both be written as {output_dir / prefix}_* "
-                "(outputs are named after the input without its suffix); rename one, or predict them separately")
+                "(outputs are named after the input without its suffix); rename one, or predict them separately"
+            )
         first_with[key] = file
         prefixes[file] = output_dir / prefix
     return prefixes
@@ -166,8 +167,9 @@ def write_ply(path: Path, depth: np.ndarray, colours: np.ndarray, focal_px: floa
     z = depth[valid]
     x = (u[valid] - (width - 1) / 2) * z / focal_px
     y = (v[valid] - (height - 1) / 2) * z / focal_px
-    vertices = np.zeros(z.size, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"),
-                                       ("red", "u1"), ("green", "u1"), ("blue", "u1")])
+    vertices = np.zeros(
+        z.size, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1")]
+    )
     vertices["x"], vertices["y"], vertices["z"] = x, y, z
     rgb = colours[valid]
     vertices["red"], vertices["green"], vertices["blue"] = rgb[:, 0], rgb[:, 1], rgb[:, 2]
@@ -201,8 +203,10 @@ def _check_frame_selection(every_n_frames: Any, max_frames: Any) -> None:
 def _check_config(cfg: DictConfig) -> dict[Path, Path]:
     """Refuse an invalid configuration with a :class:`ConfigError` naming the key, before any model is loaded
     or any file written; returns each input file's output prefix (:func:`output_prefixes`)."""
-    for key, example in (("checkpoint", "checkpoint=runs/quick/<date_time>/checkpoints/last.ckpt"),
-                         ("input", "input=photos/, input=frame.png or input='drive/*.jpg'")):
+    for key, example in (
+        ("checkpoint", "checkpoint=runs/quick/<date_time>/checkpoints/last.ckpt"),
+        ("input", "input=photos/, input=frame.png or input='drive/*.jpg'"),
+    ):
         if OmegaConf.is_missing(cfg, key) or cfg.get(key) in (None, ""):
             raise ConfigError(f"{key}= is required, e.g. {example}")
     checkpoint = Path(str(cfg.checkpoint)).expanduser()
@@ -219,7 +223,9 @@ def _check_config(cfg: DictConfig) -> dict[Path, Path]:
             raise ConfigError(f"{key}={value}: must be null or a number > 0")
     disp_range = cfg.get("disp_range")
     if disp_range is not None and not (
-        OmegaConf.is_list(disp_range) and len(disp_range) == 2 and all(_is_number(v) for v in disp_range)
+        OmegaConf.is_list(disp_range)
+        and len(disp_range) == 2
+        and all(_is_number(v) for v in disp_range)
         and disp_range[0] < disp_range[1]
     ):
         shown = OmegaConf.to_container(disp_range) if OmegaConf.is_list(disp_range) else disp_range
@@ -302,7 +308,9 @@ class VideoReader:
         if self.header_frames is not None and index < self.header_frames:
             raise VideoDecodeError(
                 f"{self.path}: decoding stopped at frame {index} of the {self.header_frames} its container "
-                "announces (truncated file?)", index)
+                "announces (truncated file?)",
+                index,
+            )
 
     def close(self) -> None:
         self._container.close()
@@ -407,8 +415,9 @@ def _video_frames(reader: VideoReader, prefix: Path, failed: dict[str, str], pro
         progress.remove_task(task)
 
 
-def _frames(prefixes: dict[Path, Path], every_n_frames: int, max_frames: int | None,
-            failed: dict[str, str], progress: Any) -> Iterator[_Frame]:
+def _frames(
+    prefixes: dict[Path, Path], every_n_frames: int, max_frames: int | None, failed: dict[str, str], progress: Any
+) -> Iterator[_Frame]:
     """Every picture to predict, images and video frames in input order; failures go into ``failed``."""
     inputs_task = progress.add_task("inputs", total=len(prefixes))
     for path, prefix in prefixes.items():
@@ -490,16 +499,21 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
             frames = _frames(prefixes, every_n_frames, max_frames, failed, progress)
             for batch in _batched(frames, int(cfg.batch_size)):
                 tensors = [
-                    F.interpolate(torch.from_numpy(frame.rgb).permute(2, 0, 1).float().div(255.0)[None],
-                                  size=(height, width), mode="bilinear", align_corners=False)
+                    F.interpolate(
+                        torch.from_numpy(frame.rgb).permute(2, 0, 1).float().div(255.0)[None],
+                        size=(height, width),
+                        mode="bilinear",
+                        align_corners=False,
+                    )
                     for frame in batch
                 ]
                 with torch.no_grad():
                     disparity = module.predict_disparity(torch.cat(tensors).to(device)).float().cpu()
                 for frame, disp in zip(batch, disparity):
                     h, w = frame.rgb.shape[:2]
-                    disp_full = F.interpolate(disp[None], size=(h, w), mode="bilinear",
-                                              align_corners=False)[0, 0].numpy()
+                    disp_full = F.interpolate(disp[None], size=(h, w), mode="bilinear", align_corners=False)[
+                        0, 0
+                    ].numpy()
                     colours = viz.colorize(disp_full, cmap=cfg.colormap, vmin=vmin, vmax=vmax)
                     frame.stem.parent.mkdir(parents=True, exist_ok=True)  # a glob's subfolders: a/frame, b/frame
                     Image.fromarray(colours).save(f"{frame.stem}_disp.png")

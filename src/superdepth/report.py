@@ -65,8 +65,10 @@ def print_run_summary(result: Mapping[str, Any], run_dir: Path) -> None:
     """One screen at the end of a run: metrics, where things were written, how to look at them."""
     console = Console()
     if not result.get("test"):
-        console.print("no depth test: the data has no depth ground truth (odometry layout); score the pose net "
-                      f"with superdepth-eval task=odometry checkpoint={result.get('checkpoint')}")
+        console.print(
+            "no depth test: the data has no depth ground truth (odometry layout); score the pose net "
+            f"with superdepth-eval task=odometry checkpoint={result.get('checkpoint')}"
+        )
         table = None
     else:
         table = Table(title="Test metrics (Eigen protocol)")

@@ -124,7 +124,9 @@ class SuperDepthModule(pl.LightningModule):
         if self.freeze_depth:
             self.depth_net.requires_grad_(False)
         # Not module state: rebuilt from the frozen net in every fit, never saved with the weights.
-        self.frozen_disparity_cache = FrozenDisparityCache(frozen_disparity_cache_mb, key="model.frozen_disparity_cache_mb")
+        self.frozen_disparity_cache = FrozenDisparityCache(
+            frozen_disparity_cache_mb, key="model.frozen_disparity_cache_mb"
+        )
         if not self.freeze_depth:
             self.frozen_disparity_cache = FrozenDisparityCache(0)
         # The training calibration (focal length / image width, baseline in metres), recorded from the first

@@ -142,20 +142,29 @@ def _fit_and_test(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
             # SIGTERM (what SLURM and most schedulers send before pre-emption): Lightning stops after the running
             # batch and LastCheckpoint has written last.ckpt. Exit non-zero, as a killed process does, so that
             # nothing downstream takes the run for finished (Lightning's own exception exits 0).
-            log.error("SIGTERM at step %d: stopped; %s holds the run, resume it with ckpt_path=last "
-                      "hydra.run.dir=%s", trainer.global_step, ckpt_dir / "last.ckpt", run_dir)
+            log.error(
+                "SIGTERM at step %d: stopped; %s holds the run, resume it with ckpt_path=last hydra.run.dir=%s",
+                trainer.global_step,
+                ckpt_dir / "last.ckpt",
+                run_dir,
+            )
             raise SystemExit(128 + signal.SIGTERM) from None
 
     best = checkpoint.best_model_path or None
     tested_ckpt = best if best and Path(best).is_file() else None
     test_metrics: dict[str, float] = {}
     if has_depth_gt:
-        test_results = trainer.test(module, datamodule=datamodule, ckpt_path=tested_ckpt, weights_only=True, verbose=False)
+        test_results = trainer.test(
+            module, datamodule=datamodule, ckpt_path=tested_ckpt, weights_only=True, verbose=False
+        )
         test_metrics = {k.removeprefix("test/"): float(v) for k, v in (test_results[0] if test_results else {}).items()}
     else:
-        log.info("no depth ground truth in data (layout %s): depth test skipped; score the pose net with "
-                 "superdepth-eval task=odometry checkpoint=%s", getattr(datamodule, "layout", "?"),
-                 tested_ckpt or ckpt_dir / "last.ckpt")
+        log.info(
+            "no depth ground truth in data (layout %s): depth test skipped; score the pose net with "
+            "superdepth-eval task=odometry checkpoint=%s",
+            getattr(datamodule, "layout", "?"),
+            tested_ckpt or ckpt_dir / "last.ckpt",
+        )
 
     baseline = None
     if cfg.report_baseline and has_depth_gt and trainer.is_global_zero:

@@ -93,8 +93,10 @@ def check_trusted_config(config: Any, source: str, error: type[Exception] = Untr
     if isinstance(config, Container):
         config = OmegaConf.to_container(config, resolve=False)
     allowed = trusted_targets()
-    hint = (f"superdepth only builds its own classes and the torch optimisers / schedulers it lists "
-            f"(superdepth.trusted_targets); trust a class of your own with {TRUSTED_TARGETS_ENV}=module.Class")
+    hint = (
+        f"superdepth only builds its own classes and the torch optimisers / schedulers it lists "
+        f"(superdepth.trusted_targets); trust a class of your own with {TRUSTED_TARGETS_ENV}=module.Class"
+    )
 
     def refuse(path: str, what: str) -> None:
         raise error(f"{source}: refused: {path} {what}; {hint}")

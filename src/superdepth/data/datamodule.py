@@ -174,8 +174,18 @@ class KittiDataModule(LightningDataModule):
         self.layout = layout
         self.root = Path(root).expanduser()
         self.split_dir = Path(split_dir).expanduser() if split_dir is not None else None
-        self.splits = {"train": train_split, "val": val_split, "test": test_split, "predict": predict_split or test_split}
-        self.sequences = {"train": train_sequences, "val": val_sequences, "test": test_sequences, "predict": test_sequences}
+        self.splits = {
+            "train": train_split,
+            "val": val_split,
+            "test": test_split,
+            "predict": predict_split or test_split,
+        }
+        self.sequences = {
+            "train": train_sequences,
+            "val": val_sequences,
+            "test": test_sequences,
+            "predict": test_sequences,
+        }
         self.height, self.width = int(height), int(width)
         self.batch_size = int(batch_size)
         self.eval_batch_size = int(eval_batch_size) if eval_batch_size is not None else self.batch_size

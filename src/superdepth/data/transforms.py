@@ -146,7 +146,7 @@ def swap_stereo(sample: Mapping[str, object], partner_offset_x: float) -> dict[s
     target_to_partner = _translation(-offset)
     if "context_pose" in out:
         pose = out["context_pose"]
-        out["context_pose"] = (target_to_partner.to(pose.dtype) @ pose @ partner_to_target.to(pose.dtype))
+        out["context_pose"] = target_to_partner.to(pose.dtype) @ pose @ partner_to_target.to(pose.dtype)
     if "pose" in out:
         out["pose"] = out["pose"] @ partner_to_target.to(out["pose"].dtype)
     if "camera" in out:

@@ -34,7 +34,9 @@ ABLATION_COLUMNS = (
 )
 
 
-def ablation_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, progress: bool = True) -> list[dict[str, Any]]:
+def ablation_runs(
+    cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, progress: bool = True
+) -> list[dict[str, Any]]:
     """Train or reuse every variant, evaluate it; one row per variant (``None`` metrics in a dry run)."""
     runtime = [] if progress else ["progress_bar=false"]
     finished: dict[str, dict[str, Any] | None] = {}
@@ -47,7 +49,9 @@ def ablation_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, 
             if variant.init_from not in finished:
                 raise ValueError(f"variant {variant.key}: init_from={variant.init_from} must name an earlier variant")
             parent = finished[variant.init_from]
-            init = [f"init_from={portable_path(parent['checkpoint']) if parent else '<best checkpoint of ' + variant.init_from + '>'}"]
+            init = [
+                f"init_from={portable_path(parent['checkpoint']) if parent else '<best checkpoint of ' + variant.init_from + '>'}"
+            ]
         overrides = merge_overrides(base, schedule_overrides(cfg.schedule, cfg.trainer, variant.stage), init, extra)
         run_dir = run_dir_for(cfg.runs_dir, str(variant.experiment), overrides)
         log.info("[%d/%d] %s: %s", number, len(variants), variant.label, run_dir)
@@ -58,15 +62,20 @@ def ablation_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, 
         metrics = train_or_reuse(run_dir, overrides, dry_run=dry_run, runtime=runtime)
         finished[variant.key] = metrics
         row: dict[str, Any] = {
-            "key": variant.key, "method": variant.label, "dataset": cfg.dataset_labels.get(cfg.data, cfg.data),
-            "train": "S", "run_dir": str(run_dir), "overrides": overrides,
+            "key": variant.key,
+            "method": variant.label,
+            "dataset": cfg.dataset_labels.get(cfg.data, cfg.data),
+            "train": "S",
+            "run_dir": str(run_dir),
+            "overrides": overrides,
         }
         if metrics is None or dry_run:
             rows.append(row)
             continue
         evaluation = evaluate_run(run_dir, metrics["checkpoint"], OmegaConf.to_container(cfg.evaluation), progress)
-        row.update(run_record(metrics), constant_depth_baseline=metrics.get("constant_depth_baseline"),
-                   **evaluation["metrics"])
+        row.update(
+            run_record(metrics), constant_depth_baseline=metrics.get("constant_depth_baseline"), **evaluation["metrics"]
+        )
         rows.append(row)
     return rows
 
@@ -75,7 +84,9 @@ def _parent_missing(variant: DictConfig, finished: dict[str, Any]) -> bool:
     return bool(variant.get("init_from")) and finished.get(variant.init_from) is None
 
 
-def write_ablation_table(rows: Sequence[dict[str, Any]], cfg: DictConfig, command: str, wall_time_s: float) -> list[str]:
+def write_ablation_table(
+    rows: Sequence[dict[str, Any]], cfg: DictConfig, command: str, wall_time_s: float
+) -> list[str]:
     """Write ``<output>.md``, ``.tex`` and ``.json``; returns their paths."""
     md_path, tex_path, json_path = output_paths(cfg.output, ".md", ".tex", ".json")
     protocol = cfg.evaluation
@@ -95,19 +106,35 @@ def write_ablation_table(rows: Sequence[dict[str, Any]], cfg: DictConfig, comman
     runs = ", ".join(f"{r['method']} {r['global_step']} steps in {r['wall_time_s'] / 60:.1f} min" for r in rows)
     notes.append(f"Training: {runs}. Made by `{command}` in {wall_time_s / 60:.1f} min in all.")
     md_path.write_text(markdown_table(ABLATION_COLUMNS, rows) + "\n" + "\n\n".join(notes) + "\n")
-    caption = (f"Ablation on the {cfg.data} test split, {protocol.crop} crop, cap {protocol.max_depth:g} m. "
-               "Lower is better for Abs Rel, Sq Rel, RMSE, RMSE log; higher for the delta columns.")
+    caption = (
+        f"Ablation on the {cfg.data} test split, {protocol.crop} crop, cap {protocol.max_depth:g} m. "
+        "Lower is better for Abs Rel, Sq Rel, RMSE, RMSE log; higher for the delta columns."
+    )
     tex_path.write_text(latex_table(ABLATION_COLUMNS, rows, caption=caption, label="table:ablation"))
-    record = {"rows": list(rows), "protocol": OmegaConf.to_container(protocol), "command": command,
-              "wall_time_s": round(wall_time_s, 1)}
+    record = {
+        "rows": list(rows),
+        "protocol": OmegaConf.to_container(protocol),
+        "command": command,
+        "wall_time_s": round(wall_time_s, 1),
+    }
     json_path.write_text(json.dumps(record, indent=2) + "\n")
     return [str(md_path), str(tex_path), str(json_path)]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``experiments/ablation_table.py``; returns the exit status."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--resolution", help="resolution config group (conf/resolution), e.g. 256x96 or 1024x384")
     keys = ("data", "resolution", "trainer", "schedule", "runs_dir", "output")
-    return run_driver("ablation", "ablation_table", parser, keys, ablation_runs, write_ablation_table,
-                      lambda rows: markdown_table(ABLATION_COLUMNS, rows), argv)
+    return run_driver(
+        "ablation",
+        "ablation_table",
+        parser,
+        keys,
+        ablation_runs,
+        write_ablation_table,
+        lambda rows: markdown_table(ABLATION_COLUMNS, rows),
+        argv,
+    )

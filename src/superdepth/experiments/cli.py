@@ -37,15 +37,22 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     """Flags every driver takes; each replaces the key of the same name in its ``conf/tables/*.yaml``."""
     parser.add_argument("--data", help="data config group (conf/data), e.g. synthetic or kitti_eigen")
     parser.add_argument("--trainer", help="trainer config group (conf/trainer), e.g. cpu, gpu, ddp_8xv100")
-    parser.add_argument("--schedule", choices=("auto", "cpu", "paper"),
-                        help="training schedule (conf/tables/schedules.yaml); auto: cpu when --trainer cpu")
+    parser.add_argument(
+        "--schedule",
+        choices=("auto", "cpu", "paper"),
+        help="training schedule (conf/tables/schedules.yaml); auto: cpu when --trainer cpu",
+    )
     parser.add_argument("--runs-dir", help="where the training runs live (shared between the drivers)")
     parser.add_argument("--output", help="output path prefix of the table files, e.g. results/ablation")
     parser.add_argument("--dry-run", action="store_true", help="print the training commands, train nothing")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars (logs, CI)")
-    parser.add_argument("overrides", nargs="*", metavar="KEY=VALUE",
-                        help="Hydra overrides added to every training run (they win over the driver's own); "
-                             "eval.KEY=VALUE changes the evaluation protocol instead (e.g. eval.post_process=true)")
+    parser.add_argument(
+        "overrides",
+        nargs="*",
+        metavar="KEY=VALUE",
+        help="Hydra overrides added to every training run (they win over the driver's own); "
+        "eval.KEY=VALUE changes the evaluation protocol instead (e.g. eval.post_process=true)",
+    )
 
 
 def load_table_config(name: str, args: argparse.Namespace, keys: Sequence[str]) -> DictConfig:

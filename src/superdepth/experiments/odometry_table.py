@@ -109,6 +109,7 @@ def data_choices(cfg: DictConfig) -> tuple[str, str, str]:
 
 def world_overrides(overrides: Sequence[str]) -> list[str]:
     """The overrides of the synthetic world (``data.world.*``, ``data.world_root``) among ``overrides``."""
+
     def is_world(override: str) -> bool:
         key = override_key(override)
         return key == "data.world_root" or key.startswith("data.world.")
@@ -160,37 +161,52 @@ def check_protocol(pose: DictConfig, evaluation: DictConfig, pose_data: str, dat
       (e.g. pose_data=kitti_odometry_sfmlearner, trained on 00-08, scored with the paper's test 00 03 04 05 07).
     """
     if evaluation.get("layout") != "odometry":
-        raise ValueError(f"data={data} is the evaluation data and must be in the odometry layout (its train / test "
-                         f"sequences are Table 2's roles), got layout={evaluation.get('layout')!r}: use "
-                         "data=kitti_odometry, kitti_odometry_sfmlearner or synthetic_odometry")
+        raise ValueError(
+            f"data={data} is the evaluation data and must be in the odometry layout (its train / test "
+            f"sequences are Table 2's roles), got layout={evaluation.get('layout')!r}: use "
+            "data=kitti_odometry, kitti_odometry_sfmlearner or synthetic_odometry"
+        )
     if (pose.get("world") is None) != (evaluation.get("world") is None):
-        raise ValueError(f"pose_data={pose_data} and data={data}: one is the synthetic world and the other is not; "
-                         "the pose stage must train on the drives that the evaluation scores")
+        raise ValueError(
+            f"pose_data={pose_data} and data={data}: one is the synthetic world and the other is not; "
+            "the pose stage must train on the drives that the evaluation scores"
+        )
     if pose.get("world") is not None:
         if str(pose.world_root) != str(evaluation.world_root):
-            raise ValueError(f"pose_data={pose_data} renders its world into {pose.world_root} but data={data} reads "
-                             f"{evaluation.world_root}: their world_root patterns must name the same folder")
-        differ = sorted(k for k in set(pose.world) | set(evaluation.world) if k not in WORLD_RUNTIME_KEYS
-                        and pose.world.get(k) != evaluation.world.get(k))
+            raise ValueError(
+                f"pose_data={pose_data} renders its world into {pose.world_root} but data={data} reads "
+                f"{evaluation.world_root}: their world_root patterns must name the same folder"
+            )
+        differ = sorted(
+            k
+            for k in set(pose.world) | set(evaluation.world)
+            if k not in WORLD_RUNTIME_KEYS and pose.world.get(k) != evaluation.world.get(k)
+        )
         if differ:
-            raise ValueError(f"pose_data={pose_data} and data={data} have different world parameters "
-                             f"({', '.join(differ)}); give data.world.* overrides in ARGS (both stages) or "
-                             "pose.data.world.* (they reach the evaluation too), not eval.data.world.*")
+            raise ValueError(
+                f"pose_data={pose_data} and data={data} have different world parameters "
+                f"({', '.join(differ)}); give data.world.* overrides in ARGS (both stages) or "
+                "pose.data.world.* (they reach the evaluation too), not eval.data.world.*"
+            )
     if pose.get("layout") == "odometry":
         test = _sequences(evaluation, "test_sequences")
         for key in ("train_sequences", "val_sequences"):
             shared = sorted(_sequences(pose, key) & test)
             if shared:
-                raise ValueError(f"pose_data={pose_data} has {key} {', '.join(shared)}, which are test sequences of "
-                                 f"data={data}: the two protocols would be mixed; evaluate on the pose data's own "
-                                 f"protocol (data={pose_data}) or train on another")
+                raise ValueError(
+                    f"pose_data={pose_data} has {key} {', '.join(shared)}, which are test sequences of "
+                    f"data={data}: the two protocols would be mixed; evaluate on the pose data's own "
+                    f"protocol (data={pose_data}) or train on another"
+                )
 
 
 def _dry_run_line(module: str, overrides: Sequence[str]) -> None:
     print(shlex.join([sys.executable, "-m", module, *overrides]))
 
 
-def odometry_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, progress: bool = True) -> dict[str, Any] | None:
+def odometry_runs(
+    cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, progress: bool = True
+) -> dict[str, Any] | None:
     """Train or reuse the stereo and pose runs, evaluate the pose run on the evaluation data; ``None`` in a dry
     run (which prints every command: training, training, evaluation)."""
     stereo_data, pose_data, data = data_choices(cfg)
@@ -221,13 +237,19 @@ def odometry_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, 
     # The evaluation reads the world the pose stage was trained on: the same world overrides.
     shared_world = world_overrides(pose_settings) if _has_world(data) else []
     eval_overrides = merge_overrides([f"data={data}"], shared_world, _flat_overrides("data", eval_data))
-    check_protocol(_compose_data("train", [*pose_settings, "init_from=null"], f"pose stage (pose_data={pose_data})"),
-                   _compose_data("eval", ["task=odometry", *eval_overrides], f"evaluation (data={data})"),
-                   pose_data, data)
+    check_protocol(
+        _compose_data("train", [*pose_settings, "init_from=null"], f"pose stage (pose_data={pose_data})"),
+        _compose_data("eval", ["task=odometry", *eval_overrides], f"evaluation (data={data})"),
+        pose_data,
+        data,
+    )
     stereo_metrics = train_or_reuse(stereo_dir, stereo, dry_run=dry_run, runtime=runtime)
     init = portable_path(stereo_metrics["checkpoint"]) if stereo_metrics else f"<best checkpoint of {stereo_dir}>"
-    pose = merge_overrides(group_overrides(cfg.pose_experiment, pose_data, cfg.resolution, cfg.trainer),
-                           [f"init_from={init}"], pose_settings)
+    pose = merge_overrides(
+        group_overrides(cfg.pose_experiment, pose_data, cfg.resolution, cfg.trainer),
+        [f"init_from={init}"],
+        pose_settings,
+    )
     if dry_run and stereo_metrics is None:
         log.info("[2/3] pose stage (data=%s; its folder is named once the stereo run has its checkpoint)", pose_data)
         pose_dir = Path("<pose run dir>")
@@ -238,19 +260,29 @@ def odometry_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, 
         log.info("[2/3] pose stage (data=%s): %s", pose_data, pose_dir)
         pose_metrics = train_or_reuse(pose_dir, pose, dry_run=dry_run, runtime=runtime)
     checkpoint = pose_metrics["checkpoint"] if pose_metrics else f"<best checkpoint of {pose_dir}>"
-    log.info("[3/3] odometry evaluation (data=%s) of %s into %s", data, checkpoint, evaluation_dir(pose_dir, "odometry"))
+    log.info(
+        "[3/3] odometry evaluation (data=%s) of %s into %s", data, checkpoint, evaluation_dir(pose_dir, "odometry")
+    )
     if dry_run:
-        _dry_run_line("superdepth.evaluate",
-                      evaluation_overrides(pose_dir, checkpoint, evaluation, progress, "odometry", eval_overrides))
+        _dry_run_line(
+            "superdepth.evaluate",
+            evaluation_overrides(pose_dir, checkpoint, evaluation, progress, "odometry", eval_overrides),
+        )
         return None
     # conf/eval.yaml's plots: true writes the plots copied by write_odometry_table.
     scores = evaluate_run(pose_dir, checkpoint, evaluation, progress, task="odometry", overrides=eval_overrides)
     return {
-        "stereo_run": str(stereo_dir), "pose_run": str(pose_dir), "stereo": stereo_metrics, "pose": pose_metrics,
+        "stereo_run": str(stereo_dir),
+        "pose_run": str(pose_dir),
+        "stereo": stereo_metrics,
+        "pose": pose_metrics,
         "evaluation": scores,
         "protocol": {
-            "stereo_data": stereo_data, "pose_data": pose_data, "data": data,
-            "train_sequences": scores["data"]["train_sequences"], "test_sequences": scores["data"]["test_sequences"],
+            "stereo_data": stereo_data,
+            "pose_data": pose_data,
+            "data": data,
+            "train_sequences": scores["data"]["train_sequences"],
+            "test_sequences": scores["data"]["test_sequences"],
             "evaluation_overrides": eval_overrides,
         },
     }
@@ -267,13 +299,26 @@ def odometry_rows(evaluation: Mapping[str, Any]) -> list[dict[str, Any]]:
         return {f"cv_{k}": (entry[k] if entry is not None else None) for k in METRICS}
 
     order = sorted(sequences, key=lambda s: ({"train": 0, "test": 1}.get(sequences[s]["role"], 2), s))
-    rows = [{"sequence": s, **{k: sequences[s][k] for k in ("role", "length_m", *METRICS)},
-             **cv(baseline["sequences"][s] if baseline else None)} for s in order]
+    rows = [
+        {
+            "sequence": s,
+            **{k: sequences[s][k] for k in ("role", "length_m", *METRICS)},
+            **cv(baseline["sequences"][s] if baseline else None),
+        }
+        for s in order
+    ]
     for key, label in AVERAGE_LABELS:
         average = evaluation["averages"][key]
         if average["sequences"]:
-            rows.append({"sequence": label, "role": "", "length_m": None, **{k: average[k] for k in METRICS},
-                         **cv(baseline["averages"][key] if baseline else None)})
+            rows.append(
+                {
+                    "sequence": label,
+                    "role": "",
+                    "length_m": None,
+                    **{k: average[k] for k in METRICS},
+                    **cv(baseline["averages"][key] if baseline else None),
+                }
+            )
     return rows
 
 
@@ -317,26 +362,49 @@ def write_odometry_table(result: dict[str, Any], cfg: DictConfig, command: str, 
     notes = odometry_notes(result, cfg, command, wall_time_s)
     md_path.write_text(markdown_table(ODOMETRY_COLUMNS, rows) + "\n" + "\n\n".join(notes) + "\n")
     protocol = result["protocol"]
-    caption = (f"Trajectory errors of the pose stage (trained on {protocol['pose_data']}) and of the constant-velocity "
-               f"baseline (CV) on {protocol['data']} (KITTI devkit t_rel, r_rel; ATE in metres).")
+    caption = (
+        f"Trajectory errors of the pose stage (trained on {protocol['pose_data']}) and of the constant-velocity "
+        f"baseline (CV) on {protocol['data']} (KITTI devkit t_rel, r_rel; ATE in metres)."
+    )
     tex_path.write_text(latex_table(ODOMETRY_COLUMNS, rows, caption=caption, label="table:trajectory-accuracy"))
-    json_path.write_text(json.dumps({**result, "rows": rows, "notes": notes, "command": command,
-                                     "wall_time_s": round(wall_time_s, 1)}, indent=2) + "\n")
+    json_path.write_text(
+        json.dumps(
+            {**result, "rows": rows, "notes": notes, "command": command, "wall_time_s": round(wall_time_s, 1)}, indent=2
+        )
+        + "\n"
+    )
     return written
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``experiments/odometry_table.py``; returns the exit status."""
-    epilog = ("--data is the evaluation data, in the odometry layout: synthetic_odometry (default), kitti_odometry\n"
-              "(the paper's roles) or kitti_odometry_sfmlearner. pose.KEY=VALUE: the pose stage only (data.world.*\n"
-              "ones also the evaluation); eval.data.KEY=VALUE: the evaluation data, e.g. eval.data.root=/data/odometry.")
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=epilog,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--stereo-data", help="data group of the stereo stage (default: protocols.<data>.stereo_data "
-                                              "of conf/tables/odometry.yaml, e.g. synthetic or kitti_eigen)")
-    parser.add_argument("--pose-data", help="data group of the pose stage's training (default: protocols.<data>."
-                                            "pose_data, e.g. synthetic_eigen or kitti_eigen)")
+    epilog = (
+        "--data is the evaluation data, in the odometry layout: synthetic_odometry (default), kitti_odometry\n"
+        "(the paper's roles) or kitti_odometry_sfmlearner. pose.KEY=VALUE: the pose stage only (data.world.*\n"
+        "ones also the evaluation); eval.data.KEY=VALUE: the evaluation data, e.g. eval.data.root=/data/odometry."
+    )
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--stereo-data",
+        help="data group of the stereo stage (default: protocols.<data>.stereo_data "
+        "of conf/tables/odometry.yaml, e.g. synthetic or kitti_eigen)",
+    )
+    parser.add_argument(
+        "--pose-data",
+        help="data group of the pose stage's training (default: protocols.<data>."
+        "pose_data, e.g. synthetic_eigen or kitti_eigen)",
+    )
     parser.add_argument("--resolution", help="resolution group of both stages, e.g. 256x96 or 1024x384")
     keys = ("data", "stereo_data", "pose_data", "resolution", "trainer", "schedule", "runs_dir", "output")
-    return run_driver("odometry", "odometry_table", parser, keys, odometry_runs, write_odometry_table,
-                      lambda result: markdown_table(ODOMETRY_COLUMNS, odometry_rows(result["evaluation"])), argv)
+    return run_driver(
+        "odometry",
+        "odometry_table",
+        parser,
+        keys,
+        odometry_runs,
+        write_odometry_table,
+        lambda result: markdown_table(ODOMETRY_COLUMNS, odometry_rows(result["evaluation"])),
+        argv,
+    )

@@ -149,11 +149,13 @@ def parse_drives(text: str) -> list[int]:
 
 def _argument(parse: Callable[[str], Any]) -> Callable[[str], Any]:
     """An argparse ``type`` from a parser that raises ValueError: argparse then prints the message itself."""
+
     def convert(text: str) -> Any:
         try:
             return parse(text)
         except ValueError as error:
             raise argparse.ArgumentTypeError(str(error)) from None
+
     convert.__name__ = parse.__name__
     return convert
 
@@ -195,38 +197,76 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``experiments/pose_probe.py``."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=_HelpFormatter)
-    parser.add_argument("--world", type=Path, required=True,
-                        help="the synthetic world's folder, which holds raw/ (the folder a data config's "
-                             "world_root points at)")
-    parser.add_argument("--train", type=_argument(parse_drives), required=True,
-                        help="train drives: odometry sequence numbers separated by commas, e.g. 10,11,12 "
-                             "(sequence n is the raw folder <date>_drive_{n+1:04d}_sync)")
-    parser.add_argument("--test", type=_argument(_single_drive), required=True,
-                        help="test drive: one odometry sequence number, not among --train")
-    parser.add_argument("--depth", default="gt",
-                        help="the target's depth: 'gt' (the world's dense depth PNGs, no depth -> "
-                             f"{SKY_DEPTH_M:g} m) or the path of a stereo checkpoint (.ckpt) whose disparity is "
-                             "used; checkpoints are read with superdepth.checkpoint.load_module only")
-    parser.add_argument("--resolution", type=_argument(parse_resolution), default="256x96",
-                        help="training resolution WIDTHxHEIGHT, pixels")
+    parser.add_argument(
+        "--world",
+        type=Path,
+        required=True,
+        help="the synthetic world's folder, which holds raw/ (the folder a data config's world_root points at)",
+    )
+    parser.add_argument(
+        "--train",
+        type=_argument(parse_drives),
+        required=True,
+        help="train drives: odometry sequence numbers separated by commas, e.g. 10,11,12 "
+        "(sequence n is the raw folder <date>_drive_{n+1:04d}_sync)",
+    )
+    parser.add_argument(
+        "--test",
+        type=_argument(_single_drive),
+        required=True,
+        help="test drive: one odometry sequence number, not among --train",
+    )
+    parser.add_argument(
+        "--depth",
+        default="gt",
+        help="the target's depth: 'gt' (the world's dense depth PNGs, no depth -> "
+        f"{SKY_DEPTH_M:g} m) or the path of a stereo checkpoint (.ckpt) whose disparity is "
+        "used; checkpoints are read with superdepth.checkpoint.load_module only",
+    )
+    parser.add_argument(
+        "--resolution",
+        type=_argument(parse_resolution),
+        default="256x96",
+        help="training resolution WIDTHxHEIGHT, pixels",
+    )
     parser.add_argument("--steps", type=_argument(_positive_int), default=3000, help="optimiser steps")
     parser.add_argument("--batch", type=_argument(_positive_int), default=8, help="triplets per step")
     parser.add_argument("--lr", type=_argument(_positive_float), default=5e-4, help="Adam learning rate")
-    parser.add_argument("--final-lr-factor", type=_argument(_fraction), default=0.05,
-                        help="the cosine decay brings the learning rate to this fraction of --lr at the last step")
-    parser.add_argument("--flip", type=_argument(_fraction), default=0.5,
-                        help="probability of mirroring a triplet and its depth horizontally (cx -> W - 1 - cx)")
-    parser.add_argument("--reverse", type=_argument(_fraction), default=0.5,
-                        help="probability of swapping the two context frames (t - 1 and t + 1; their true "
-                             "motions swap with them)")
-    parser.add_argument("--colour", type=_argument(_fraction), default=0.5,
-                        help="probability of a colour change (gamma 0.8-1.2, brightness 0.5-2.0, per-channel gain "
-                             "0.8-1.2, one draw for the three frames of a triplet, clamped to [0, 1])")
-    parser.add_argument("--eval-every", type=_argument(_positive_int), default=1000,
-                        help="evaluate every this many steps (and always at the last)")
+    parser.add_argument(
+        "--final-lr-factor",
+        type=_argument(_fraction),
+        default=0.05,
+        help="the cosine decay brings the learning rate to this fraction of --lr at the last step",
+    )
+    parser.add_argument(
+        "--flip",
+        type=_argument(_fraction),
+        default=0.5,
+        help="probability of mirroring a triplet and its depth horizontally (cx -> W - 1 - cx)",
+    )
+    parser.add_argument(
+        "--reverse",
+        type=_argument(_fraction),
+        default=0.5,
+        help="probability of swapping the two context frames (t - 1 and t + 1; their true motions swap with them)",
+    )
+    parser.add_argument(
+        "--colour",
+        type=_argument(_fraction),
+        default=0.5,
+        help="probability of a colour change (gamma 0.8-1.2, brightness 0.5-2.0, per-channel gain "
+        "0.8-1.2, one draw for the three frames of a triplet, clamped to [0, 1])",
+    )
+    parser.add_argument(
+        "--eval-every",
+        type=_argument(_positive_int),
+        default=1000,
+        help="evaluate every this many steps (and always at the last)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the initial weights, batches and augmentations")
-    parser.add_argument("--threads", type=_argument(_positive_int), default=None,
-                        help="torch CPU threads (default: torch's own choice)")
+    parser.add_argument(
+        "--threads", type=_argument(_positive_int), default=None, help="torch CPU threads (default: torch's own choice)"
+    )
     parser.add_argument("--workers", type=int, default=2, help="loader processes while the triplets are read")
     parser.add_argument("--output", type=Path, required=True, help="the JSON file to write")
     return parser
@@ -249,7 +289,8 @@ def find_drive(raw_root: str | Path, number: int) -> str:
         present = sorted(p.name for p in raw_root.glob("*/*_drive_*_sync") if p.is_dir())
         raise FileNotFoundError(
             f"drive {number}: no folder raw/<date>/<date>{suffix} in {raw_root} (odometry sequence n is drive "
-            f"folder n + 1); the world has {', '.join(present) or 'no drives'}")
+            f"folder n + 1); the world has {', '.join(present) or 'no drives'}"
+        )
     if len(found) > 1:
         raise ValueError(f"drive {number}: several folders match in {raw_root}: {', '.join(map(str, found))}")
     return f"{found[0].parent.name}/{found[0].name}"
@@ -308,8 +349,13 @@ def _check_stereo_resolution(module: Any, path: str | Path, width: int, height: 
     data = (getattr(module, "run_config", None) or {}).get("data") or {}
     trained = (data.get("width"), data.get("height"))
     if None not in trained and trained != (width, height):
-        log.warning("the stereo checkpoint %s was trained at %sx%s; its depth at %dx%d may be worse than there",
-                    path, *trained, width, height)
+        log.warning(
+            "the stereo checkpoint %s was trained at %sx%s; its depth at %dx%d may be worse than there",
+            path,
+            *trained,
+            width,
+            height,
+        )
 
 
 def _to_uint8(images: torch.Tensor) -> torch.Tensor:
@@ -319,15 +365,17 @@ def _to_uint8(images: torch.Tensor) -> torch.Tensor:
 def _frames(raw_root: Path, folder: str) -> list[int]:
     """Frame indices of a drive's left colour images (image_02)."""
     directory = raw_root / folder / "image_02" / "data"
-    frames = sorted(int(p.stem) for p in directory.glob("*") if p.stem.isdigit()
-                    and p.suffix.lower() in (".png", ".jpg", ".jpeg"))
+    frames = sorted(
+        int(p.stem) for p in directory.glob("*") if p.stem.isdigit() and p.suffix.lower() in (".png", ".jpg", ".jpeg")
+    )
     if len(frames) < 3:
         raise ValueError(f"{directory}: {len(frames)} images; a drive needs at least 3 for a triplet")
     return frames
 
 
-def load_triplets(raw_root: str | Path, folder: str, width: int, height: int, stereo: Any = None,
-                  workers: int = 0) -> Triplets:
+def load_triplets(
+    raw_root: str | Path, folder: str, width: int, height: int, stereo: Any = None, workers: int = 0
+) -> Triplets:
     """Every triplet of one raw drive folder at ``width x height``, through ``KittiRawDataset``.
 
     Targets are the drive's frames but its first and last (they lack a context frame). The depth is the
@@ -340,8 +388,15 @@ def load_triplets(raw_root: str | Path, folder: str, width: int, height: int, st
     with tempfile.TemporaryDirectory(prefix="pose_probe_") as scratch:
         split = Path(scratch) / f"{folder.replace('/', '_')}.txt"
         split.write_text("".join(f"{folder} {frame} l\n" for frame in targets))
-        dataset = KittiRawDataset(raw_root, split, height=height, width=width, context_offsets=CONTEXT_OFFSETS,
-                                  gt="dense_png" if stereo is None else None, poses=True)
+        dataset = KittiRawDataset(
+            raw_root,
+            split,
+            height=height,
+            width=width,
+            context_offsets=CONTEXT_OFFSETS,
+            gt="dense_png" if stereo is None else None,
+            poses=True,
+        )
         loader = DataLoader(dataset, batch_size=32, num_workers=workers, collate_fn=collate_samples)
         for batch in loader:
             if stereo is None:
@@ -365,8 +420,14 @@ def learning_rate(step: int, steps: int, lr: float, final_factor: float) -> floa
     return lr * (final_factor + (1.0 - final_factor) * 0.5 * (1.0 + math.cos(math.pi * step / steps)))
 
 
-def training_batch(data: Triplets, index: torch.Tensor, generator: torch.Generator, flip: float = 0.0,
-                   reverse: float = 0.0, colour: Any = None) -> dict[str, torch.Tensor]:
+def training_batch(
+    data: Triplets,
+    index: torch.Tensor,
+    generator: torch.Generator,
+    flip: float = 0.0,
+    reverse: float = 0.0,
+    colour: Any = None,
+) -> dict[str, torch.Tensor]:
     """The augmented batch of rows ``index``: ``image`` ``(B, 3, H, W)`` and ``context`` ``(B, 2, 3, H, W)`` in
     [0, 1], ``depth`` ``(B, 1, H, W)`` metres, ``K`` ``(B, 3, 3)``.
 
@@ -387,8 +448,14 @@ def training_batch(data: Triplets, index: torch.Tensor, generator: torch.Generat
         chosen = torch.rand(size, generator=generator) < flip
         if chosen.any():
             # mirror_sample flips gt_depth as it flips images: the depth travels under that key.
-            mirrored = mirror_sample({"image": batch["image"][chosen], "context": batch["context"][chosen],
-                                      "gt_depth": batch["depth"][chosen], "K": batch["K"][chosen]})
+            mirrored = mirror_sample(
+                {
+                    "image": batch["image"][chosen],
+                    "context": batch["context"][chosen],
+                    "gt_depth": batch["depth"][chosen],
+                    "K": batch["K"][chosen],
+                }
+            )
             for key, source in (("image", "image"), ("context", "context"), ("depth", "gt_depth"), ("K", "K")):
                 batch[key][chosen] = mirrored[source]
     if colour is not None:
@@ -409,8 +476,8 @@ def predict_motions(net: torch.nn.Module, data: Triplets) -> torch.Tensor:
     out = []
     with torch.no_grad():
         for start in range(0, len(data), EVAL_CHUNK):
-            image = data.image[start:start + EVAL_CHUNK].float().div_(255.0)
-            context = data.context[start:start + EVAL_CHUNK].float().div_(255.0)
+            image = data.image[start : start + EVAL_CHUNK].float().div_(255.0)
+            context = data.context[start : start + EVAL_CHUNK].float().div_(255.0)
             out.append(net(image, context).transforms[:, 1].double())
     net.train(was_training)
     return torch.cat(out)
@@ -448,7 +515,8 @@ def motion_scores(forward: torch.Tensor, data: Triplets) -> dict[str, Any]:
     scored = [d for d in drives.values() if d["t_rel"] is not None]
     return {
         "triplets": len(data),
-        "t_err_m": float(t_err.mean()), "t_norm_m": float(true[:, :3, 3].norm(dim=-1).mean()),
+        "t_err_m": float(t_err.mean()),
+        "t_norm_m": float(true[:, :3, 3].norm(dim=-1).mean()),
         "r_err_deg": float(r_err.mean()),
         "t_rel": float(np.mean([d["t_rel"] for d in scored])) if scored else None,
         "r_rel": float(np.mean([d["r_rel"] for d in scored])) if scored else None,
@@ -468,8 +536,12 @@ def constant_velocity_scores(train: Triplets, others: dict[str, Triplets]) -> di
     forward = invert_pose(motion)
     angle = float(torch.rad2deg(2.0 * matrix_to_log_quaternion(motion[:3, :3]).norm()))
     return {
-        "motion": {"matrix": motion.tolist(), "speed_m_per_frame": float(motion[:3, 3].norm()),
-                   "rotation_angle_deg": angle, "steps": len(train)},
+        "motion": {
+            "matrix": motion.tolist(),
+            "speed_m_per_frame": float(motion[:3, 3].norm()),
+            "rotation_angle_deg": angle,
+            "steps": len(train),
+        },
         **{name: motion_scores(forward.expand(len(data), 4, 4), data) for name, data in others.items()},
     }
 
@@ -478,8 +550,10 @@ def _line(name: str, scores: dict[str, Any]) -> str:
     def number(value: float | None) -> str:
         return "-" if value is None else f"{value:.2f}"
 
-    return (f"{name}: t {scores['t_err_m']:.3f}/{scores['t_norm_m']:.3f} m r {scores['r_err_deg']:.3f} deg "
-            f"t_rel {number(scores['t_rel'])} % r_rel {number(scores['r_rel'])} deg/100m")
+    return (
+        f"{name}: t {scores['t_err_m']:.3f}/{scores['t_norm_m']:.3f} m r {scores['r_err_deg']:.3f} deg "
+        f"t_rel {number(scores['t_rel'])} % r_rel {number(scores['r_rel'])} deg/100m"
+    )
 
 
 # ---------------------------------------------------------------------------------------------- the run
@@ -514,8 +588,10 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> dict[str
         raise FileNotFoundError(f"--world {world}: no such folder")
     raw_root = world / "raw"
     if not raw_root.is_dir():
-        raise FileNotFoundError(f"--world {world}: no raw/ folder in it; give the synthetic world's folder (a data "
-                                f"config's world_root), which holds raw/")
+        raise FileNotFoundError(
+            f"--world {world}: no raw/ folder in it; give the synthetic world's folder (a data "
+            f"config's world_root), which holds raw/"
+        )
     # Every cheap check before the minutes of loading: the drives, the checkpoint, the output folder.
     folders = {n: find_drive(raw_root, n) for n in [*args.train, args.test]}
     stereo = None if args.depth == "gt" else load_stereo_module(args.depth)
@@ -527,8 +603,7 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> dict[str
         torch.set_num_threads(args.threads)
 
     load_started = time.perf_counter()
-    train = Triplets.cat([load_triplets(raw_root, folders[n], width, height, stereo, args.workers)
-                          for n in args.train])
+    train = Triplets.cat([load_triplets(raw_root, folders[n], width, height, stereo, args.workers) for n in args.train])
     test = load_triplets(raw_root, folders[args.test], width, height, stereo, args.workers)
     load_time = time.perf_counter() - load_started
     print(f"loaded {len(train)} train / {len(test)} test triplets at {width}x{height} in {load_time:.1f}s", flush=True)
@@ -555,8 +630,10 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> dict[str
         loss, terms = loss_fn(batch["image"], batch["context"], batch["depth"], poses.transforms, batch["K"])
         if not torch.isfinite(loss):
             listing = ", ".join(f"{k}={float(v):.4g}" for k, v in sorted(terms.items()))
-            raise NonFiniteLossError(f"non-finite training loss at step {step}: {listing}; the optimiser was not "
-                                     f"stepped. Lower --lr or check the depth (--depth {args.depth})")
+            raise NonFiniteLossError(
+                f"non-finite training loss at step {step}: {listing}; the optimiser was not "
+                f"stepped. Lower --lr or check the depth (--depth {args.depth})"
+            )
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -564,14 +641,20 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> dict[str
         if step % args.eval_every == 0 or step == args.steps:
             elapsed = time.perf_counter() - train_started
             record = {
-                "step": step, "lr": lr, "train_loss": float(np.mean(losses)), "elapsed_s": round(elapsed, 1),
+                "step": step,
+                "lr": lr,
+                "train_loss": float(np.mean(losses)),
+                "elapsed_s": round(elapsed, 1),
                 "train": motion_scores(predict_motions(net, train), train),
                 "test": motion_scores(predict_motions(net, test), test),
             }
             records.append(record)
             losses = []
-            print(f"step {step}/{args.steps} loss {record['train_loss']:.4f} lr {lr:.2e} {elapsed:.0f}s | "
-                  f"{_line('train', record['train'])} | {_line('test', record['test'])}", flush=True)
+            print(
+                f"step {step}/{args.steps} loss {record['train_loss']:.4f} lr {lr:.2e} {elapsed:.0f}s | "
+                f"{_line('train', record['train'])} | {_line('test', record['test'])}",
+                flush=True,
+            )
 
     arguments = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     arguments["resolution"] = f"{width}x{height}"
@@ -580,17 +663,31 @@ def run(args: argparse.Namespace, argv: Sequence[str] | None = None) -> dict[str
         "tool": "pose_probe",
         "command": shlex.join(["python", "experiments/pose_probe.py", *given]),
         "arguments": arguments,
-        "model": {"pose_net": "PoseNet(num_context=2)", "loss": "MultiViewLoss(alpha=0.05)",
-                  "optimizer": "Adam", "schedule": "cosine to final_lr_factor"},
+        "model": {
+            "pose_net": "PoseNet(num_context=2)",
+            "loss": "MultiViewLoss(alpha=0.05)",
+            "optimizer": "Adam",
+            "schedule": "cosine to final_lr_factor",
+        },
         "data": {
-            "world": str(world), "resolution": [width, height],
-            "depth": "gt" if stereo is None else str(args.depth), "sky_depth_m": SKY_DEPTH_M,
-            "train": [{"sequence": f"{n:02d}", "drive": folders[n], "triplets": stop - start}
-                      for n, (_, start, stop) in zip(args.train, train.drives)],
+            "world": str(world),
+            "resolution": [width, height],
+            "depth": "gt" if stereo is None else str(args.depth),
+            "sky_depth_m": SKY_DEPTH_M,
+            "train": [
+                {"sequence": f"{n:02d}", "drive": folders[n], "triplets": stop - start}
+                for n, (_, start, stop) in zip(args.train, train.drives)
+            ],
             "test": {"sequence": f"{args.test:02d}", "drive": folders[args.test], "triplets": len(test)},
         },
-        "units": {"t_err_m": "m", "t_norm_m": "m", "r_err_deg": "deg", "t_rel": "%", "r_rel": "deg / 100 m",
-                  "train_loss": "mean MultiViewLoss of the steps since the previous evaluation"},
+        "units": {
+            "t_err_m": "m",
+            "t_norm_m": "m",
+            "r_err_deg": "deg",
+            "t_rel": "%",
+            "r_rel": "deg / 100 m",
+            "train_loss": "mean MultiViewLoss of the steps since the previous evaluation",
+        },
         "constant_velocity": baseline,
         "records": records,
         "final": {"step": records[-1]["step"], "train": records[-1]["train"], "test": records[-1]["test"]},

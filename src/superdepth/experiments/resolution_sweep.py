@@ -51,7 +51,9 @@ def relative_change(rows: Sequence[dict[str, Any]], keys: Sequence[str] = PLOTTE
     return [{k: 100.0 * (row[k] - first[k]) / first[k] for k in keys} for row in rows]
 
 
-def sweep_runs(cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, progress: bool = True) -> list[dict[str, Any]]:
+def sweep_runs(
+    cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, progress: bool = True
+) -> list[dict[str, Any]]:
     """Train or reuse the run of every resolution and evaluate it; one row per resolution."""
     runtime = [] if progress else ["progress_bar=false"]
     resolutions = parse_resolutions(cfg.resolutions)
@@ -115,18 +117,33 @@ def write_sweep(rows: Sequence[dict[str, Any]], cfg: DictConfig, command: str, w
     caption = f"Effect of the input resolution ({model}, {cfg.data} test split, {protocol.crop} crop)."
     tex_path.write_text(latex_table(SWEEP_COLUMNS, rows, caption=caption, label="fig:highres-compare"))
     plot_relative_change(rows, png_path, f"{model} on {cfg.data}")
-    record = {"rows": list(rows), "relative_change_percent": relative_change(rows),
-              "protocol": OmegaConf.to_container(protocol), "command": command, "wall_time_s": round(wall_time_s, 1)}
+    record = {
+        "rows": list(rows),
+        "relative_change_percent": relative_change(rows),
+        "protocol": OmegaConf.to_container(protocol),
+        "command": command,
+        "wall_time_s": round(wall_time_s, 1),
+    }
     json_path.write_text(json.dumps(record, indent=2) + "\n")
     return [str(md_path), str(tex_path), str(json_path), str(png_path)]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``experiments/resolution_sweep.py``; returns the exit status."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--resolutions", help="space- or comma-separated WIDTHxHEIGHT groups of conf/resolution")
     parser.add_argument("--upsampler", help="upsampler group (conf/upsampler); default: the experiment's own")
     parser.add_argument("--experiment", help="experiment config (conf/experiment), default paper_baseline")
     keys = ("data", "resolutions", "upsampler", "experiment", "trainer", "schedule", "runs_dir", "output")
-    return run_driver("resolution_sweep", "resolution_sweep", parser, keys, sweep_runs, write_sweep,
-                      lambda rows: markdown_table(SWEEP_COLUMNS, rows), argv)
+    return run_driver(
+        "resolution_sweep",
+        "resolution_sweep",
+        parser,
+        keys,
+        sweep_runs,
+        write_sweep,
+        lambda rows: markdown_table(SWEEP_COLUMNS, rows),
+        argv,
+    )

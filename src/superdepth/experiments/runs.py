@@ -72,7 +72,9 @@ def run_dir_for(runs_root: str | Path, prefix: str, overrides: Sequence[str]) ->
     return Path(runs_root) / f"{prefix}-{run_key(overrides)}"
 
 
-def train_command(run_dir: Path, overrides: Sequence[str], resume: bool = False, runtime: Sequence[str] = ()) -> list[str]:
+def train_command(
+    run_dir: Path, overrides: Sequence[str], resume: bool = False, runtime: Sequence[str] = ()
+) -> list[str]:
     """The ``python -m superdepth.train`` command line of one run (``runtime``: overrides that do not change
     what is trained, e.g. ``progress_bar=false``)."""
     command = [sys.executable, "-m", "superdepth.train", *overrides, *runtime, f"hydra.run.dir={run_dir}"]
@@ -154,19 +156,32 @@ def evaluation_dir(run_dir: str | Path, task: str = "depth") -> Path:
 
 
 def evaluation_overrides(
-    run_dir: str | Path, checkpoint: str | Path, protocol: Mapping[str, Any], progress: bool = True,
-    task: str = "depth", overrides: Sequence[str] = (),
+    run_dir: str | Path,
+    checkpoint: str | Path,
+    protocol: Mapping[str, Any],
+    progress: bool = True,
+    task: str = "depth",
+    overrides: Sequence[str] = (),
 ) -> list[str]:
     """The ``superdepth-eval`` (``conf/eval.yaml``) overrides of :func:`evaluate_run`, e.g. for a dry run's
     ``python -m superdepth.evaluate ...`` line."""
     output_dir = evaluation_dir(run_dir, task)
-    return [f"task={task}", f"checkpoint={checkpoint}", f"output_dir={output_dir}",
-            f"progress_bar={str(progress).lower()}", *(f"{k}={_override_value(v)}" for k, v in protocol.items()),
-            *(str(o) for o in overrides)]
+    return [
+        f"task={task}",
+        f"checkpoint={checkpoint}",
+        f"output_dir={output_dir}",
+        f"progress_bar={str(progress).lower()}",
+        *(f"{k}={_override_value(v)}" for k, v in protocol.items()),
+        *(str(o) for o in overrides),
+    ]
 
 
 def evaluate_run(
-    run_dir: str | Path, checkpoint: str | Path, protocol: Mapping[str, Any], progress: bool = True, task: str = "depth",
+    run_dir: str | Path,
+    checkpoint: str | Path,
+    protocol: Mapping[str, Any],
+    progress: bool = True,
+    task: str = "depth",
     overrides: Sequence[str] = (),
 ) -> dict[str, Any]:
     """``superdepth-eval task=<task>`` of ``checkpoint`` under ``protocol`` (keys of ``conf/eval.yaml``: crop,
@@ -199,6 +214,8 @@ def evaluate_run(
 def run_record(metrics: Mapping[str, Any]) -> dict[str, Any]:
     """What a table row keeps of a run's ``metrics.json``: resolution, checkpoint, steps, wall time."""
     return {
-        "resolution": metrics["config"]["resolution"], "checkpoint": metrics["checkpoint"],
-        "global_step": metrics["global_step"], "wall_time_s": metrics["wall_time_s"],
+        "resolution": metrics["config"]["resolution"],
+        "checkpoint": metrics["checkpoint"],
+        "global_step": metrics["global_step"],
+        "wall_time_s": metrics["wall_time_s"],
     }

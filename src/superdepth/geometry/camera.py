@@ -110,9 +110,7 @@ def crop_intrinsics(K: torch.Tensor, left: ScalarOrBatch, top: ScalarOrBatch) ->
     batch = flat.shape[0]
     if isinstance(left, torch.Tensor) and left.dim() > 0 and K.dim() != 3:
         raise ValueError(f"tensor left needs K of shape (B, 3, 3), got {tuple(K.shape)}")
-    offset = torch.stack(
-        [_per_batch(left, "left", batch, flat), _per_batch(top, "top", batch, flat)], dim=-1
-    )  # (B, 2)
+    offset = torch.stack([_per_batch(left, "left", batch, flat), _per_batch(top, "top", batch, flat)], dim=-1)  # (B, 2)
     shift = torch.zeros_like(flat)
     shift[:, :2, 2] = offset
     return (flat - shift).reshape(*leading, 3, 3)
@@ -248,4 +246,3 @@ def depth_to_disparity(
     f = _broadcast_calibration(focal, "focal", depth)
     b = _broadcast_calibration(baseline, "baseline", depth)
     return f * b / (depth.clamp(min=min_depth) * _check_width(width))
-

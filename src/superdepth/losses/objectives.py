@@ -56,9 +56,7 @@ def _check_level_disparity(disparity: Tensor, image: Tensor, name: str) -> None:
     if disparity.shape[0] != batch or disparity.shape[1] != 1:
         raise ValueError(f"{name} must have shape ({batch}, 1, h, w) to match the images, got {tuple(disparity.shape)}")
     if not (2 <= h <= height and 2 <= w <= width):
-        raise ValueError(
-            f"{name} must be between 2x2 and the image size {height}x{width} (h x w), got {h}x{w}"
-        )
+        raise ValueError(f"{name} must be between 2x2 and the image size {height}x{width} (h x w), got {h}x{w}")
 
 
 def _resize_image(image: Tensor, size: tuple[int, int]) -> Tensor:
@@ -149,9 +147,7 @@ class StereoLoss(nn.Module):
         if self.num_scales is None:
             return list(disparities)
         if self.num_scales > len(disparities):
-            raise ValueError(
-                f"num_scales={self.num_scales} but only {len(disparities)} disparity levels were given"
-            )
+            raise ValueError(f"num_scales={self.num_scales} but only {len(disparities)} disparity levels were given")
         return list(disparities[: self.num_scales])
 
     def _aligned(self, disparity: Tensor, image: Tensor) -> tuple[Tensor, Tensor]:

@@ -110,9 +110,7 @@ class PoseNet(nn.Module):
             if not isinstance(value, torch.Tensor):
                 raise TypeError(f"{name} must be a torch.Tensor, got {type(value).__name__}")
         if target.dim() != 4 or target.shape[1] != self.in_channels:
-            raise ValueError(
-                f"target must have shape (B, {self.in_channels}, H, W), got {tuple(target.shape)}"
-            )
+            raise ValueError(f"target must have shape (B, {self.in_channels}, H, W), got {tuple(target.shape)}")
         batch, _, height, width = target.shape
         expected = (batch, self.num_context, self.in_channels, height, width)
         if tuple(context.shape) != expected:

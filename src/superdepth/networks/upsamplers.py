@@ -59,8 +59,7 @@ class Upsampler(nn.Module, abc.ABC):
         """``x`` (B, in_channels, h, w) -> (B, out_channels, h * s, w * s)."""
         if x.dim() != 4 or x.shape[1] != self.in_channels:
             raise ValueError(
-                f"{type(self).__name__} expects x of shape (B, {self.in_channels}, h, w), "
-                f"got {tuple(x.shape)}"
+                f"{type(self).__name__} expects x of shape (B, {self.in_channels}, h, w), got {tuple(x.shape)}"
             )
         return self._upsample(x)
 
@@ -113,9 +112,7 @@ class Deconv(Upsampler):
     def __init__(self, in_channels: int, out_channels: int, scale_factor: int) -> None:
         super().__init__(in_channels, out_channels, scale_factor)
         kernel, padding = deconv_geometry(scale_factor)
-        self.deconv = nn.ConvTranspose2d(
-            in_channels, out_channels, kernel, stride=scale_factor, padding=padding
-        )
+        self.deconv = nn.ConvTranspose2d(in_channels, out_channels, kernel, stride=scale_factor, padding=padding)
 
     def _upsample(self, x: torch.Tensor) -> torch.Tensor:
         return self.deconv(x)
@@ -136,9 +133,7 @@ def icnr_(weight: torch.Tensor, scale_factor: int, init: Callable[[torch.Tensor]
             f"icnr_ expects weight of shape (out * {s2}, in, k, k) for scale_factor={scale_factor}, "
             f"got {tuple(weight.shape)}"
         )
-    base = torch.empty(
-        weight.shape[0] // s2, *weight.shape[1:], dtype=weight.dtype, device=weight.device
-    )
+    base = torch.empty(weight.shape[0] // s2, *weight.shape[1:], dtype=weight.dtype, device=weight.device)
     # Default: the same distribution nn.Conv2d uses, so ICNR changes only the sharing, not the scale.
     (init or (lambda w: nn.init.kaiming_uniform_(w, a=math.sqrt(5))))(base)
     weight.copy_(base.repeat_interleave(s2, dim=0))
@@ -166,9 +161,7 @@ class SubPixel(Upsampler):
     ) -> None:
         super().__init__(in_channels, out_channels, scale_factor)
         # Hydra hands a ListConfig; keep plain ints so the module pickles and prints cleanly.
-        hidden = tuple(
-            _check_positive_int(f"hidden_channels[{i}]", c) for i, c in enumerate(list(hidden_channels))
-        )
+        hidden = tuple(_check_positive_int(f"hidden_channels[{i}]", c) for i, c in enumerate(list(hidden_channels)))
         kernel_size = _check_positive_int("kernel_size", kernel_size)
         if kernel_size % 2 == 0:
             raise ValueError(f"kernel_size must be odd so the output stays aligned, got {kernel_size}")

@@ -21,6 +21,7 @@ from superdepth.data.kitti.splits import check_files_exist, check_inside_root, r
 
 __all__ = ["count_gt_npz", "export_gt_depths", "main", "read_gt_npz", "read_gt_npz_item"]
 
+
 def export_gt_depths(
     root: str | Path,
     split_file: str | Path,

@@ -293,7 +293,10 @@ class StereoFrameDataset(Dataset):
     def _required_files(self, sample: _Sample) -> list[Path]:
         entry = sample.entry
         camera, partner = entry.camera, 5 - entry.camera
-        files = [self._image_path(entry.folder, camera, entry.frame), self._image_path(entry.folder, partner, entry.frame)]
+        files = [
+            self._image_path(entry.folder, camera, entry.frame),
+            self._image_path(entry.folder, partner, entry.frame),
+        ]
         for frame in sample.context_frames:
             files.append(self._image_path(entry.folder, camera, frame))
             if self.context_stereo:

@@ -133,9 +133,7 @@ class MissingFilesError(SuperDepthError, FileNotFoundError):
         self.missing = missing
 
 
-def check_inside_root(
-    entries: Iterable[SplitEntry], root: str | Path, folder_of: Callable[[SplitEntry], Path]
-) -> None:
+def check_inside_root(entries: Iterable[SplitEntry], root: str | Path, folder_of: Callable[[SplitEntry], Path]) -> None:
     """Raise one :class:`DataError` naming every split line whose folder resolves outside ``root``.
 
     Paths are made absolute and normalised lexically (``..`` collapsed, symlinks not followed): the split file
@@ -220,8 +218,7 @@ def check_files_exist(
     sources = ", ".join(str(p) for p in sorted(split_files))
     message = (
         f"{len(missing)} file(s) referenced by split {sources} are missing "
-        f"({len(missing_folders)} missing folder(s), {len(lines)} missing file(s)):\n"
-        + "\n".join(folder_lines + lines)
+        f"({len(missing_folders)} missing folder(s), {len(lines)} missing file(s)):\n" + "\n".join(folder_lines + lines)
     )
     if hint:
         message += f"\n{hint}"

@@ -46,9 +46,7 @@ def read_velodyne_points(path: str | Path) -> np.ndarray:
     return raw.astype(np.float32, copy=False).reshape(-1, 4)
 
 
-def velodyne_to_depth(
-    calib: RawCalibration, points: np.ndarray, camera: int = 2, vel_depth: bool = True
-) -> np.ndarray:
+def velodyne_to_depth(calib: RawCalibration, points: np.ndarray, camera: int = 2, vel_depth: bool = True) -> np.ndarray:
     """Sparse depth map of a velodyne scan in ``camera``'s rectified image, the standard KITTI GT export.
 
     ``P = P_rect_0c @ R_rect_00 @ [R | T]_velo_to_cam``; points behind the sensor (velodyne x < 0) are dropped;

@@ -82,8 +82,14 @@ def to_file_pixels(matrix: np.ndarray) -> np.ndarray:
     return ZERO_BASED_TO_ONE_BASED @ np.asarray(matrix, dtype=np.float64)
 
 
-def cam_to_cam_text(width: int, height: int, K: np.ndarray, rect_from_cam0: np.ndarray, projections: list[np.ndarray],
-                    camera_offsets: list[np.ndarray]) -> str:
+def cam_to_cam_text(
+    width: int,
+    height: int,
+    K: np.ndarray,
+    rect_from_cam0: np.ndarray,
+    projections: list[np.ndarray],
+    camera_offsets: list[np.ndarray],
+) -> str:
     """calib_cam_to_cam.txt. K, projections: 0-based (converted on writing); P_rect_00..03 (3, 4); camera_offsets: T_00..T_03 (3,),
     each camera's translation relative to camera 0 (unrectified), KITTI's sign convention."""
     lines = [f"calib_time: {CALIB_TIME}", "corner_dist: 9.950000000000e-02"]
@@ -173,8 +179,21 @@ def oxts_lines(imu_poses: np.ndarray, frame_rate_hz: float) -> list[str]:
             omega[k] = np.array([skew[2, 1], skew[0, 2], skew[1, 0]]) / ((b - a) * dt)
     lines = []
     for k in range(n):
-        values = [lat[k], lon[k], alt[k], roll[k], pitch[k], yaw[k], velocity[k, 1], velocity[k, 0],
-                  *v_body[k], *a_body[k], *a_body[k], *omega[k], *omega[k]]
+        values = [
+            lat[k],
+            lon[k],
+            alt[k],
+            roll[k],
+            pitch[k],
+            yaw[k],
+            velocity[k, 1],
+            velocity[k, 0],
+            *v_body[k],
+            *a_body[k],
+            *a_body[k],
+            *omega[k],
+            *omega[k],
+        ]
         text = " ".join(f"{v:.12g}" for v in values)
         lines.append(text + " 0.05 0.02 4 10 5 5 6\n")
     return lines

@@ -110,9 +110,13 @@ def _facade(points, normals, params, footprint):
     out = np.empty((len(points), 3))
     walls, roofs = np.flatnonzero(wall), np.flatnonzero(~wall)
     if walls.size:
-        put_rows(out, walls, _facade_wall(
-            take_rows(points, walls), take_rows(normals, walls), take_rows(params, walls), footprint[walls]
-        ))
+        put_rows(
+            out,
+            walls,
+            _facade_wall(
+                take_rows(points, walls), take_rows(normals, walls), take_rows(params, walls), footprint[walls]
+            ),
+        )
     roof = 0.3 + 0.06 * fractal_noise(
         points[roofs, 0], points[roofs, 1], 55, scale=1.0, octaves=4, footprint=footprint[roofs]
     )
@@ -161,7 +165,11 @@ def _facade_wall(points, normals, params, footprint):
             shade[bricks] = _brick(w_along[bricks], w_height[bricks], w_salt[bricks], w_footprint[bricks])
         if plasters.size:
             shade[plasters] = 1.0 + 0.18 * fractal_noise(
-                w_along[plasters], w_height[plasters], w_salt[plasters], scale=3.0, octaves=5,
+                w_along[plasters],
+                w_height[plasters],
+                w_salt[plasters],
+                scale=3.0,
+                octaves=5,
                 footprint=w_footprint[plasters],
             )
         streaks = fractal_noise(w_along * 3, w_height * 0.4, w_salt + 9, scale=2.0, octaves=2, footprint=w_footprint)

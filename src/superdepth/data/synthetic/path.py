@@ -30,8 +30,9 @@ LEFT_TURN_RADIUS = 9.0
 DISTRICT_SPACING_BLOCKS = 200
 
 
-def _route_nodes(rng: np.random.Generator, start: tuple[int, int], n_segments: int,
-                 straight_weight: float = 0.5) -> np.ndarray:
+def _route_nodes(
+    rng: np.random.Generator, start: tuple[int, int], n_segments: int, straight_weight: float = 0.5
+) -> np.ndarray:
     """Junction indices (n_segments + 1, 2) of a self-avoiding walk that starts heading east; at each
     junction straight on weighs `straight_weight`, each turn half the rest."""
     directions = [(1, 0), (0, 1), (-1, 0), (0, -1)]

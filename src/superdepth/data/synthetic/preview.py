@@ -39,8 +39,9 @@ def lidar_depth_image(points: np.ndarray, projection: np.ndarray, width: int, he
     return image
 
 
-def preview_spec(seed: int = 0, odometry_drives: int = DEFAULT_ODOMETRY_DRIVES,
-                 odometry_frames: int = DEFAULT_ODOMETRY_FRAMES) -> WorldSpec:
+def preview_spec(
+    seed: int = 0, odometry_drives: int = DEFAULT_ODOMETRY_DRIVES, odometry_frames: int = DEFAULT_ODOMETRY_FRAMES
+) -> WorldSpec:
     """The world the preview draws from: the default world (its depth drives) with its long odometry drives."""
     return WorldSpec(seed=seed, odometry=True, odometry_drives=odometry_drives, odometry_frames=odometry_frames)
 
@@ -49,8 +50,10 @@ def check_drive_frame(spec: WorldSpec, drive: int, frame: int) -> None:
     """ValueError unless `spec`'s world has 0-based drive `drive` and its frame `frame`."""
     frames = spec.drive_frames()
     if isinstance(drive, bool) or not isinstance(drive, (int, np.integer)) or not 0 <= drive < len(frames):
-        raise ValueError(f"drive must be 0 .. {len(frames) - 1} ({spec.drives} depth drives, then "
-                         f"{len(spec.long_drives())} long odometry drives), got {drive!r}")
+        raise ValueError(
+            f"drive must be 0 .. {len(frames) - 1} ({spec.drives} depth drives, then "
+            f"{len(spec.long_drives())} long odometry drives), got {drive!r}"
+        )
     if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)) or not 0 <= frame < frames[drive]:
         raise ValueError(f"frame must be 0 .. {frames[drive] - 1} for drive {drive}, got {frame!r}")
 
@@ -62,9 +65,15 @@ def preview_poses(spec: WorldSpec, drive: int, frame: int) -> np.ndarray:
     return spec.vehicle_poses(drive)
 
 
-def make_preview(out: Path, drive: int, frame: int, seed: int = 0, *,
-                 odometry_drives: int = DEFAULT_ODOMETRY_DRIVES,
-                 odometry_frames: int = DEFAULT_ODOMETRY_FRAMES) -> Path:
+def make_preview(
+    out: Path,
+    drive: int,
+    frame: int,
+    seed: int = 0,
+    *,
+    odometry_drives: int = DEFAULT_ODOMETRY_DRIVES,
+    odometry_frames: int = DEFAULT_ODOMETRY_FRAMES,
+) -> Path:
     # Here, not at the top: importing this module must not switch matplotlib's backend, and pyplot costs
     # ~0.4 s, which only the preview image needs.
     import matplotlib
@@ -91,8 +100,9 @@ def make_preview(out: Path, drive: int, frame: int, seed: int = 0, *,
     axes[1].set_title("dense depth (proj_depth/groundtruth, inverse depth; sky = no ground truth, white)", fontsize=8)
     axes[2].imshow((rendered.left * 0.35).astype(np.uint8))
     vv, uu = np.nonzero(sparse)
-    axes[2].scatter(uu, vv, c=1.0 / sparse[vv, uu], cmap="magma", s=0.6, vmin=0.0, vmax=np.nanpercentile(inverse, 98),
-                    linewidths=0)
+    axes[2].scatter(
+        uu, vv, c=1.0 / sparse[vv, uu], cmap="magma", s=0.6, vmin=0.0, vmax=np.nanpercentile(inverse, 98), linewidths=0
+    )
     axes[2].set_title(f"lidar scan projected with the calibration files ({len(rendered.lidar)} returns)", fontsize=8)
     for ax in axes:
         ax.set_axis_off()
@@ -109,21 +119,35 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("docs/synthetic_world.png"))
     spec = WorldSpec()
-    parser.add_argument("--drive", type=int, default=spec.split_drives()["test"][0],
-                        help=f"0-based drive (default: the first test drive); {spec.drives} and up are the long "
-                        "odometry drives")
+    parser.add_argument(
+        "--drive",
+        type=int,
+        default=spec.split_drives()["test"][0],
+        help=f"0-based drive (default: the first test drive); {spec.drives} and up are the long odometry drives",
+    )
     parser.add_argument("--frame", type=int, default=2)
-    parser.add_argument("--odometry-drives", type=int, default=DEFAULT_ODOMETRY_DRIVES,
-                        help="long drives of the world (as superdepth-synth --odometry-drives)")
-    parser.add_argument("--odometry-frames", type=int, default=DEFAULT_ODOMETRY_FRAMES,
-                        help="frames per long drive (as superdepth-synth --odometry-frames)")
+    parser.add_argument(
+        "--odometry-drives",
+        type=int,
+        default=DEFAULT_ODOMETRY_DRIVES,
+        help="long drives of the world (as superdepth-synth --odometry-drives)",
+    )
+    parser.add_argument(
+        "--odometry-frames",
+        type=int,
+        default=DEFAULT_ODOMETRY_FRAMES,
+        help="frames per long drive (as superdepth-synth --odometry-frames)",
+    )
     args = parser.parse_args(argv)
     try:
         check_drive_frame(preview_spec(0, args.odometry_drives, args.odometry_frames), args.drive, args.frame)
     except ValueError as error:
         parser.error(str(error))
-    print(make_preview(args.out, args.drive, args.frame, odometry_drives=args.odometry_drives,
-                       odometry_frames=args.odometry_frames))
+    print(
+        make_preview(
+            args.out, args.drive, args.frame, odometry_drives=args.odometry_drives, odometry_frames=args.odometry_frames
+        )
+    )
     return 0
 
 

@@ -245,8 +245,12 @@ def lidar_rects(
 
 
 def _lidar_rects(
-    prims: Primitives, world_from_lidar: np.ndarray, azimuth_deg: np.ndarray, n_rows: int,
-    range_min: np.ndarray, elevation_deg: np.ndarray | None,
+    prims: Primitives,
+    world_from_lidar: np.ndarray,
+    azimuth_deg: np.ndarray,
+    n_rows: int,
+    range_min: np.ndarray,
+    elevation_deg: np.ndarray | None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """lidar_rects' rects and visibility for boxes within range."""
     lidar_from_world = np.linalg.inv(world_from_lidar)
@@ -434,8 +438,16 @@ def _cylinder_t(prims: Primitives, index: np.ndarray, axis: int, origin, rays: _
 
 
 def _draw_batch(
-    prims: Primitives, index: np.ndarray, rank: np.ndarray, rects: np.ndarray, bounds: np.ndarray,
-    origin: np.ndarray, rays: _Rays, t_buf: np.ndarray, ids: np.ndarray, rank_of_id: np.ndarray,
+    prims: Primitives,
+    index: np.ndarray,
+    rank: np.ndarray,
+    rects: np.ndarray,
+    bounds: np.ndarray,
+    origin: np.ndarray,
+    rays: _Rays,
+    t_buf: np.ndarray,
+    ids: np.ndarray,
+    rank_of_id: np.ndarray,
 ) -> None:
     """Draw primitives `index` (spheres and cylinders) into t_buf / ids all at once, as drawing them
     one by one in depth order among the others would: a pixel takes the least (t, rank) of its
@@ -530,8 +542,11 @@ def cast(
     # all at once, comparing ranks on ties.
     boxes = np.flatnonzero(kind == BOX)
     for index, (r0, r1, c0, c1), bound, lo, hi in zip(
-        order[boxes].tolist(), rects[order[boxes]].tolist(), lower_bounds[order[boxes]].tolist(),
-        prims.lo[order[boxes]], prims.hi[order[boxes]],
+        order[boxes].tolist(),
+        rects[order[boxes]].tolist(),
+        lower_bounds[order[boxes]].tolist(),
+        prims.lo[order[boxes]],
+        prims.hi[order[boxes]],
     ):
         window = (slice(r0, r1), slice(c0, c1))
         t_view = t_buf[window]

@@ -197,10 +197,21 @@ def _render_cameras(
         sky_at = np.flatnonzero(sky)
         put_rows(radiance, sky_at, take_rows(skies[k], sky_at))
         for chunk in _chunks(np.flatnonzero(~sky)):
-            put_rows(radiance, chunk, _shade_hits(
-                scene, prims, ids[chunk], t[chunk], origin, take_rows(view.flat, chunk), take_rows(view.unit, chunk),
-                view.length[chunk], rig.fx,
-            ))
+            put_rows(
+                radiance,
+                chunk,
+                _shade_hits(
+                    scene,
+                    prims,
+                    ids[chunk],
+                    t[chunk],
+                    origin,
+                    take_rows(view.flat, chunk),
+                    take_rows(view.unit, chunk),
+                    view.length[chunk],
+                    rig.fx,
+                ),
+            )
         depth = np.where(sky | (t > MAX_DEPTH_M), 0.0, t).astype(np.float32)
         renders.append(CameraRender(radiance.reshape(rig.height, rig.width, 3), depth.reshape(rig.height, rig.width)))
     return renders
@@ -274,8 +285,9 @@ def render_noise_free(scene: DriveScene, rig: Rig, vehicle_pose: np.ndarray) -> 
     return left, right, render_lidar(scene, prims, rig, vehicle_pose @ rig.vehicle_from_lidar)
 
 
-def through_sensor(noise_free: tuple, sensor: SensorModel | None, noise_rng: np.random.Generator,
-                   right_gain: float = 1.0) -> FrameRender:
+def through_sensor(
+    noise_free: tuple, sensor: SensorModel | None, noise_rng: np.random.Generator, right_gain: float = 1.0
+) -> FrameRender:
     """render_frame's sensor part: read noise (drawn from `noise_rng`) and the right camera's gain applied to a
     :func:`render_noise_free` result. A stopped vehicle's frames share one noise-free render."""
     left, right, lidar = noise_free

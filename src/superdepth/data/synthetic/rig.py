@@ -151,9 +151,16 @@ def make_rig(
     azimuth = half - (np.arange(n_az) + 0.5) * (lidar_sector_deg / n_az)
     elevation = np.linspace(LIDAR_ELEVATION_DEG[0], LIDAR_ELEVATION_DEG[1], LIDAR_BEAMS)
     return Rig(
-        width=width, height=height, K=K,
-        vehicle_from_cam0=vehicle_from_cam0, vehicle_from_cam2=vehicle_from_cam2,
-        vehicle_from_cam3=vehicle_from_cam3, vehicle_from_lidar=vehicle_from_lidar,
-        vehicle_from_imu=vehicle_from_imu, rect_from_cam0=_rotation_deg(_RECTIFICATION_DEG),
-        lidar_elevation_deg=elevation, lidar_azimuth_deg=azimuth, lidar_max_range=LIDAR_MAX_RANGE_M,
+        width=width,
+        height=height,
+        K=K,
+        vehicle_from_cam0=vehicle_from_cam0,
+        vehicle_from_cam2=vehicle_from_cam2,
+        vehicle_from_cam3=vehicle_from_cam3,
+        vehicle_from_lidar=vehicle_from_lidar,
+        vehicle_from_imu=vehicle_from_imu,
+        rect_from_cam0=_rotation_deg(_RECTIFICATION_DEG),
+        lidar_elevation_deg=elevation,
+        lidar_azimuth_deg=azimuth,
+        lidar_max_range=LIDAR_MAX_RANGE_M,
     )

@@ -90,8 +90,12 @@ def put_rows(out: np.ndarray, index: np.ndarray, values: np.ndarray | float) -> 
 
 def _empty() -> Primitives:
     return Primitives(
-        np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int8), np.zeros(0, np.int8),
-        np.zeros(0, np.int16), np.zeros((0, N_PARAMS)),
+        np.zeros((0, 3)),
+        np.zeros((0, 3)),
+        np.zeros(0, np.int8),
+        np.zeros(0, np.int8),
+        np.zeros(0, np.int16),
+        np.zeros((0, N_PARAMS)),
     )
 
 
@@ -122,8 +126,12 @@ class _Builder:
         for row, p in enumerate(params):
             table[row, : len(p)] = p
         return Primitives(
-            np.array(lo, dtype=float), np.array(hi, dtype=float), np.array(kind, np.int8),
-            np.array(axis, np.int8), np.array(material, np.int16), table,
+            np.array(lo, dtype=float),
+            np.array(hi, dtype=float),
+            np.array(kind, np.int8),
+            np.array(axis, np.int8),
+            np.array(material, np.int16),
+            table,
         )
 
 
@@ -139,8 +147,16 @@ _FACADE_COLOURS = np.array(
     ]
 )
 _CAR_COLOURS = np.array(
-    [[0.6, 0.05, 0.04], [0.05, 0.12, 0.45], [0.8, 0.8, 0.8], [0.05, 0.05, 0.05], [0.35, 0.36, 0.38],
-     [0.1, 0.3, 0.12], [0.7, 0.55, 0.1], [0.5, 0.52, 0.55]]
+    [
+        [0.6, 0.05, 0.04],
+        [0.05, 0.12, 0.45],
+        [0.8, 0.8, 0.8],
+        [0.05, 0.05, 0.05],
+        [0.35, 0.36, 0.38],
+        [0.1, 0.3, 0.12],
+        [0.7, 0.55, 0.1],
+        [0.5, 0.52, 0.55],
+    ]
 )
 
 
@@ -203,20 +219,41 @@ def _street_furniture(b: _Builder, rng, origin, along, inward, length) -> None:
         xy = origin + along * s
         if kind == 0:  # street lamp: a thin tall pole
             c = xy + inward * 0.5
-            b.cylinder(2, (c[0], c[1], 0.0), rng.uniform(0.05, 0.075), KERB_HEIGHT, rng.uniform(5.0, 7.5), METAL,
-                       (0.45, 0.46, 0.48, 0, 0, 0, 0, rng.integers(1 << 30)))
+            b.cylinder(
+                2,
+                (c[0], c[1], 0.0),
+                rng.uniform(0.05, 0.075),
+                KERB_HEIGHT,
+                rng.uniform(5.0, 7.5),
+                METAL,
+                (0.45, 0.46, 0.48, 0, 0, 0, 0, rng.integers(1 << 30)),
+            )
         elif kind == 1:  # traffic sign: a very thin post and a plate facing the traffic
             c = xy + inward * 0.4
             top = rng.uniform(2.2, 2.9)
-            b.cylinder(2, (c[0], c[1], 0.0), rng.uniform(0.03, 0.04), KERB_HEIGHT, top, METAL,
-                       (0.55, 0.56, 0.58, 0, 0, 0, 0, rng.integers(1 << 30)))
+            b.cylinder(
+                2,
+                (c[0], c[1], 0.0),
+                rng.uniform(0.03, 0.04),
+                KERB_HEIGHT,
+                top,
+                METAL,
+                (0.55, 0.56, 0.58, 0, 0, 0, 0, rng.integers(1 << 30)),
+            )
             axis = 0 if abs(along[0]) > 0.5 else 1
             sign_style = int(rng.integers(3))
             if rng.random() < 0.6:  # round sign: a short cylinder along the road direction
                 centre = [c[0], c[1], top + 0.3]
                 centre[axis] += 0.05 * np.sign(along[axis])
-                b.cylinder(axis, centre, 0.3, centre[axis] - 0.015, centre[axis] + 0.015, SIGN_FACE,
-                           (0, 0, 0, sign_style, 0, 0, 0, rng.integers(1 << 30)))
+                b.cylinder(
+                    axis,
+                    centre,
+                    0.3,
+                    centre[axis] - 0.015,
+                    centre[axis] + 0.015,
+                    SIGN_FACE,
+                    (0, 0, 0, sign_style, 0, 0, 0, rng.integers(1 << 30)),
+                )
             else:  # rectangular plate
                 lo = np.array([c[0] - 0.3, c[1] - 0.3, top - 0.05])
                 hi = np.array([c[0] + 0.3, c[1] + 0.3, top + 0.55])
@@ -228,15 +265,23 @@ def _street_furniture(b: _Builder, rng, origin, along, inward, length) -> None:
             c = xy + inward * rng.uniform(1.3, 2.2)
             trunk_r = rng.uniform(0.1, 0.2)
             trunk_h = rng.uniform(2.0, 3.5)
-            b.cylinder(2, (c[0], c[1], 0.0), trunk_r, KERB_HEIGHT, trunk_h, BARK,
-                       (0.30, 0.22, 0.15, 0, 0, 0, 0, rng.integers(1 << 30)))
+            b.cylinder(
+                2,
+                (c[0], c[1], 0.0),
+                trunk_r,
+                KERB_HEIGHT,
+                trunk_h,
+                BARK,
+                (0.30, 0.22, 0.15, 0, 0, 0, 0, rng.integers(1 << 30)),
+            )
             crown = rng.uniform(1.2, 2.4)
             green = np.array([0.12, 0.28, 0.08]) * rng.uniform(0.8, 1.3)
             b.sphere((c[0], c[1], trunk_h + 0.7 * crown), crown, FOLIAGE, (*green, 0, 0, 0, 0, rng.integers(1 << 30)))
         else:  # bollard
             c = xy + inward * 0.35
-            b.cylinder(2, (c[0], c[1], 0.0), 0.07, KERB_HEIGHT, 1.0, METAL,
-                       (0.2, 0.2, 0.22, 0, 0, 0, 0, rng.integers(1 << 30)))
+            b.cylinder(
+                2, (c[0], c[1], 0.0), 0.07, KERB_HEIGHT, 1.0, METAL, (0.2, 0.2, 0.22, 0, 0, 0, 0, rng.integers(1 << 30))
+            )
         s += rng.uniform(4.0, 15.0)
 
 

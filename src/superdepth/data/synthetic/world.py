@@ -118,8 +118,10 @@ class WorldSpec:
         if self.odometry_frames < 2:
             raise ValueError(f"odometry_frames must be >= 2, got {self.odometry_frames}")
         if self.odometry_drives < 2:
-            raise ValueError(f"odometry_drives must be >= 2 (at least one long drive in the train split and one held "
-                             f"out as the odometry test sequence), got {self.odometry_drives}")
+            raise ValueError(
+                f"odometry_drives must be >= 2 (at least one long drive in the train split and one held "
+                f"out as the odometry test sequence), got {self.odometry_drives}"
+            )
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -163,8 +165,9 @@ def drive_name(drive: int) -> str:
     return f"{DATE}_drive_{drive + 1:04d}_sync"
 
 
-def camera_poses(seed: int, drive: int, frames: int, rig: Rig, camera: int = 2, *,
-                 drives: int = DEFAULT_DRIVES) -> np.ndarray:
+def camera_poses(
+    seed: int, drive: int, frames: int, rig: Rig, camera: int = 2, *, drives: int = DEFAULT_DRIVES
+) -> np.ndarray:
     """Rectified camera `camera` (0, 2 or 3) to world poses (frames, 4, 4), world = z-up city frame, of drive
     `drive` of a world of `drives` depth drives (WorldSpec.drives: drive >= drives is a long odometry drive,
     which drives differently). The renderer's images are camera 2's (image_02) and camera 3's (image_03)."""
@@ -271,8 +274,10 @@ def _write_calibration(date_dir: Path, rig: Rig) -> None:
     for p in projections:
         centre_rect = np.array([-p[0, 3] / rig.fx, 0.0, 0.0])
         offsets.append(-(rig.rect_from_cam0.T @ centre_rect))
-    kf.write_text_atomic(date_dir / "calib_cam_to_cam.txt",
-                         kf.cam_to_cam_text(rig.width, rig.height, rig.K, rig.rect_from_cam0, projections, offsets))
+    kf.write_text_atomic(
+        date_dir / "calib_cam_to_cam.txt",
+        kf.cam_to_cam_text(rig.width, rig.height, rig.K, rig.rect_from_cam0, projections, offsets),
+    )
     kf.write_text_atomic(date_dir / "calib_velo_to_cam.txt", kf.rigid_text(rig.cam0_from_lidar(), with_deltas=True))
     kf.write_text_atomic(date_dir / "calib_imu_to_velo.txt", kf.rigid_text(rig.lidar_from_imu(), with_deltas=False))
 
@@ -427,9 +432,17 @@ def ensure_world(
     training process) serialise on a lock file inside root. A complete world whose files were
     since deleted is completed again (a stat of every expected file, ~10 ms for the default world).
     """
-    spec = WorldSpec(drives=drives, frames=frames, width=width, height=height, seed=seed, odometry=odometry,
-                     odometry_frames=odometry_frames, odometry_drives=odometry_drives,
-                     sensor=SensorModel() if sensor_noise else SensorModel(noise_std=0.0, exposure_spread=0.0))
+    spec = WorldSpec(
+        drives=drives,
+        frames=frames,
+        width=width,
+        height=height,
+        seed=seed,
+        odometry=odometry,
+        odometry_frames=odometry_frames,
+        odometry_drives=odometry_drives,
+        sensor=SensorModel() if sensor_noise else SensorModel(noise_std=0.0, exposure_spread=0.0),
+    )
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an int >= 1, got {workers!r}")
     root = Path(root)
@@ -509,8 +522,13 @@ class _Progress:
     def __enter__(self):
         if not self.enabled:
             return lambda n=1: None
-        self.bar = Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-                            TimeElapsedColumn(), TimeRemainingColumn())
+        self.bar = Progress(
+            "[progress.description]{task.description}",
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+        )
         self.bar.__enter__()
         task = self.bar.add_task(self.description, total=self.total)
         return lambda n=1: self.bar.advance(task, n)
@@ -544,5 +562,16 @@ def read_world_info(root: str | Path) -> dict:
     return info
 
 
-__all__ = ["WorldError", "WorldSpec", "ensure_world", "read_world_info", "drive_name", "camera_poses", "odometry_poses",
-           "drive_path", "vehicle_path", "DATE", "SPLIT_NAME"]
+__all__ = [
+    "WorldError",
+    "WorldSpec",
+    "ensure_world",
+    "read_world_info",
+    "drive_name",
+    "camera_poses",
+    "odometry_poses",
+    "drive_path",
+    "vehicle_path",
+    "DATE",
+    "SPLIT_NAME",
+]
