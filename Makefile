@@ -13,10 +13,11 @@ ARGS   ?=
 HAS_CUDA := $(shell nvidia-smi -L >/dev/null 2>&1 && echo yes || echo no)
 TORCH_CPU := torch==2.13.0
 
-.PHONY: install test train bench ablation-table resolution-sweep odometry-table clean-venv help
+.PHONY: install lint test train bench ablation-table resolution-sweep odometry-table clean-venv help
 
 help:
-	@echo "make test     install (once) and run the test suite"
+	@echo "make test     install (once), check lint and format (ruff), and run the test suite"
+	@echo "make lint     ruff check and ruff format --check only"
 	@echo "make train    install (once) and run the main job (experiment=quick) on the embedded synthetic world"
 	@echo "              ARGS=\"...\" passes Hydra overrides, e.g. ARGS=\"experiment=paper_sp data=kitti_eigen data.root=/data/kitti\""
 	@echo "make bench    throughput and memory per up-sampler / resolution / precision (results/bench.md)"
@@ -41,7 +42,12 @@ endif
 
 install: $(STAMP)
 
-test: $(STAMP)
+# Lint and format check first (ruff, configured in pyproject.toml): a few seconds, then the suite.
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src tests experiments
+	$(VENV)/bin/ruff format --check src tests experiments
+
+test: lint
 	$(PY) -m pytest $(ARGS)
 
 train: $(STAMP)
@@ -58,7 +64,10 @@ RESOLUTIONS ?=
 TRAINER     ?=
 STEREO_DATA ?=
 POSE_DATA   ?=
-TABLE_FLAGS  = $(if $(DATA),--data $(DATA)) $(if $(TRAINER),--trainer $(TRAINER))
+# The tables of results/ are replaced only by a run of the default setting (no ARGS) or with PUBLISH=--publish;
+# a smoke run (ARGS="trainer.max_steps=5 ...") writes its tables beside the runs, in runs/tables/.
+PUBLISH     ?= $(if $(strip $(ARGS)),,--publish)
+TABLE_FLAGS  = $(if $(DATA),--data $(DATA)) $(if $(TRAINER),--trainer $(TRAINER)) $(PUBLISH)
 
 ablation-table: $(STAMP)
 	$(PY) experiments/ablation_table.py $(TABLE_FLAGS) $(if $(RES),--resolution $(RES)) $(ARGS)

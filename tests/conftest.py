@@ -1,8 +1,13 @@
-"""Shared test setup: deterministic seeds for every test."""
+"""Shared test setup: deterministic seeds for every test, the tiny synthetic world, and the GPU marker.
+
+Helpers that are not fixtures (hand-written KITTI trees, tiny training runs) live in the ``helpers`` package
+(``tests/helpers``, importable from every test folder through ``pythonpath`` in ``pyproject.toml``).
+"""
 
 from __future__ import annotations
 
 import random
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,3 +19,26 @@ def _seed_everything() -> None:
     random.seed(0)
     np.random.seed(0)
     torch.manual_seed(0)
+
+
+@pytest.fixture(scope="session")
+def tiny_world(tmp_path_factory) -> Path:
+    """The synthetic world at 160x48 with 3 drives of 4 frames (seed 0), rendered once per session.
+
+    Read-only: a test that alters files renders a world of its own.
+    """
+    from superdepth.data.synthetic import ensure_world  # rendering imports the ray caster: only when asked for
+
+    return ensure_world(
+        tmp_path_factory.mktemp("tiny") / "world", drives=3, frames=4, width=160, height=48, progress=False
+    )
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Tests marked ``gpu`` need CUDA: skipped, with the reason, where there is none."""
+    if torch.cuda.is_available():
+        return
+    skip = pytest.mark.skip(reason="needs a CUDA device (torch.cuda.is_available() is false)")
+    for item in items:
+        if "gpu" in item.keywords:
+            item.add_marker(skip)

@@ -20,7 +20,7 @@ from superdepth.trusted_targets import (
     check_trusted_config,
 )
 
-from run_helpers import (
+from helpers.runs import (
     PAYLOAD_PLACES,
     code_payload,
     tiny_world_overrides,

@@ -5,6 +5,7 @@ and a run folder has one owner."""
 from __future__ import annotations
 
 import json
+import logging
 import os
 import signal
 import subprocess
@@ -30,7 +31,7 @@ from superdepth.config import CONF_DIR
 from superdepth.errors import RunFolderError
 from superdepth.run_folder import LOCK_NAME, hold_run_folder
 
-from run_helpers import tiny_world_overrides
+from helpers.runs import tiny_world_overrides
 
 MAX_STEPS = 8
 # 4 drives of 8 frames: 24 training triplets at batch 2, so 12 steps per epoch; a checkpoint at every step.
@@ -277,6 +278,28 @@ def test_a_new_run_into_a_folder_holding_a_run_is_refused_unless_overwrite(world
     # The old run's files went with it (one write of last.ckpt per step: a 1-step run has no previous one).
     assert not (copy / "checkpoints" / PREVIOUS_NAME).exists()
     assert (copy / "metrics.json").read_bytes() != before
+
+
+@pytest.mark.parametrize("overwrite", [False, True])
+def test_a_requeued_slurm_job_resumes_its_folder_instead_of_being_refused(
+    world, finished_run, tmp_path, monkeypatch, caplog, overwrite
+):
+    from superdepth.train import run
+
+    copy = tmp_path / "copy"
+    subprocess.run(["cp", "-a", str(finished_run), str(copy)], check=True)
+    extra = ("trainer.max_steps=3",) + (("overwrite=true",) if overwrite else ())
+    monkeypatch.setenv("SLURM_RESTART_COUNT", "1")  # what SLURM sets in a requeued job
+    with caplog.at_level(logging.WARNING, logger="superdepth.run_folder"):
+        result = run(_compose(world, copy, *extra), run_dir=copy)
+    # Resumed at step 2 (the finished run's last.ckpt) and went on to 3; overwrite=true did not wipe it.
+    assert "requeued SLURM job (SLURM_RESTART_COUNT=1): resuming" in caplog.text
+    assert result["global_step"] == 3 and load_checkpoint(copy / "checkpoints" / LAST_NAME)["global_step"] == 3
+    assert load_checkpoint(copy / "checkpoints" / PREVIOUS_NAME)["global_step"] == 2
+    # Not requeued (no SLURM_RESTART_COUNT, or 0): a new run into that folder is refused as before.
+    monkeypatch.setenv("SLURM_RESTART_COUNT", "0")
+    with pytest.raises(RunFolderError, match="already holds a run"):
+        run(_compose(world, copy, "trainer.max_steps=4"), run_dir=copy)
 
 
 def test_a_second_training_in_a_held_run_folder_is_refused_naming_the_holder(world, tmp_path):

@@ -16,18 +16,14 @@ from hydra import compose, initialize_config_dir
 from superdepth.config import CONF_DIR
 from superdepth.metrics.depth import garg_crop_mask
 
-from run_helpers import tiny_world_overrides, write_tampered_checkpoint
+from helpers.runs import tiny_world_overrides, write_tampered_checkpoint
 
 WORLD = tiny_world_overrides(None)  # the world root is given per test
 
 
 @pytest.fixture(scope="module")
-def world_root(tmp_path_factory) -> Path:
-    from superdepth.data.synthetic import ensure_world
-
-    root = tmp_path_factory.mktemp("eval") / "world"
-    ensure_world(root, drives=3, frames=4, width=160, height=48, progress=False)
-    return root
+def world_root(tiny_world) -> Path:
+    return tiny_world
 
 
 def _test_ground_truths(world_root: Path) -> list[np.ndarray]:

@@ -34,8 +34,8 @@ from superdepth.geometry.pose import matrix_to_log_quaternion
 from superdepth.metrics.odometry import kitti_odometry_errors, relative_to_first
 from superdepth.networks.posenet import PoseOutput
 
-from data_kitti_tree import write_odometry_tree
-from run_helpers import tiny_world_overrides, train_pose_one_step, write_tampered_checkpoint
+from helpers.kitti_tree import write_odometry_tree
+from helpers.runs import tiny_world_overrides, train_pose_one_step, write_tampered_checkpoint
 
 STRAIGHT_FRAMES = 125  # sequence 00: 1 m per frame straight ahead, 124 m
 CURVED_FRAMES = 260  # sequence 01: 0.9 m per frame on a circle, 0.01 rad of yaw per frame

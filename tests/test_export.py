@@ -14,7 +14,7 @@ from superdepth.checkpoint import CheckpointError, load_module
 from superdepth.config import CONF_DIR
 from superdepth.networks.flip import blend_flipped
 
-from run_helpers import train_one_step, write_tampered_checkpoint
+from helpers.runs import train_one_step, write_tampered_checkpoint
 
 
 @pytest.fixture(scope="module")

@@ -11,9 +11,9 @@ import pytest
 import torch
 from PIL import Image
 
-from run_helpers import train_one_step, write_tampered_checkpoint
-
 from superdepth.predict import VideoDecodeError, VideoReader, predict
+
+from helpers.runs import train_one_step, write_tampered_checkpoint
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,7 @@ from superdepth.checkpoint import load_checkpoint, load_module
 from superdepth.config import CONF_DIR
 from superdepth.system import NonFiniteLossError
 
-from run_helpers import write_tampered_checkpoint
+from helpers.runs import write_tampered_checkpoint
 
 UPSAMPLERS = ("resize_conv", "deconv", "subpixel", "bilinear")
 

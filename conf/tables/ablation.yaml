@@ -9,6 +9,8 @@ trainer: cpu
 schedule: auto
 # Runs are folders <runs_dir>/<experiment>-<hash of its overrides>, shared with the other table drivers.
 runs_dir: runs/tables
+# The published tables (written with --publish; make publishes the default setting only). Without --publish the
+# tables go to <runs_dir>/ablation.*, beside the runs.
 output: results/ablation
 # Eigen et al., NIPS 2014: Garg crop, 80 m cap, metric scale from the stereo baseline (no median scaling).
 evaluation:

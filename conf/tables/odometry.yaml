@@ -17,6 +17,8 @@ schedule: auto
 stereo_experiment: paper_sp
 pose_experiment: paper_pose
 runs_dir: runs/tables
+# The published tables (written with --publish; make publishes the default setting only). Without --publish the
+# tables go to <runs_dir>/odometry.*, beside the runs.
 output: results/odometry
 # Per evaluation data: the data of the stereo and pose stages, and `world_overrides`, overrides of the synthetic
 # world that the pose stage and the evaluation both get (they must read the same world folder; data.world.*

@@ -11,6 +11,8 @@ experiment: paper_baseline
 trainer: cpu
 schedule: auto
 runs_dir: runs/tables
+# The published tables (written with --publish; make publishes the default setting only). Without --publish the
+# tables go to <runs_dir>/resolution_sweep.*, beside the runs.
 output: results/resolution_sweep
 evaluation:
   crop: garg

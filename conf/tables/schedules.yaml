@@ -10,11 +10,11 @@
 #   the three long train drives: 613 steps per epoch at batch 8) with the depth net frozen (model.freeze_depth:
 #   the pose net alone, on the stereo model's depth; its disparity of each sample is computed once and cached,
 #   model.frozen_disparity_cache_mb; flips without the stereo swap, which need no partner images of the context
-#   frames; the decoded views kept in the loader workers, data.view_cache_mb: after the first epoch nothing is
-#   decoded again) for 10 epochs, the learning rate cut to 0.4x every 4 epochs, in float32, validated on epochs 5
-#   and 10.
-#   Test drive 13 (docs/odometry.md): 12.8 % / 6.1 deg/100 m after 10 epochs (0.31 s per step once cached), where
-#   5 epochs at 0.58 s per step scored 21 % / 9 and 46 % / 24 in two runs.
+#   frames; the decoded views kept in each loader worker, data.view_cache_mb, so that from the third epoch on
+#   hardly anything is decoded again) for 10 epochs, the learning rate cut to 0.4x every 4 epochs, in float32,
+#   validated on epochs 5 and 10.
+#   Test drive 13 (docs/odometry.md): 14.7 % / 6.4 deg/100 m after 10 epochs on a fresh clone, 0.18-0.21 s per step
+#   once cached, the whole make odometry-table in 58 min; 5 epochs at 0.58 s per step scored 21 % / 9 and 46 % / 24.
 cpu:
   stereo: [trainer.max_epochs=24, trainer.max_steps=-1, trainer.check_val_every_n_epoch=4, data.num_workers=2]
   finetune: [trainer.max_epochs=2, trainer.max_steps=-1, trainer.check_val_every_n_epoch=1, data.num_workers=2]

@@ -12,6 +12,7 @@ from typing import Any
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from superdepth.checks import check_size_multiple
 from superdepth.errors import ConfigError
 
 __all__ = [
@@ -34,8 +35,6 @@ def _find_conf_dir() -> Path:
 
 
 CONF_DIR = _find_conf_dir()
-
-MULTIPLE = 32
 
 
 def quiet_known_warnings() -> None:
@@ -61,13 +60,10 @@ def check_resolution(width: Any, height: Any, where: str = "resolution") -> tupl
         w, h = int(width), int(height)
     except (TypeError, ValueError) as err:
         raise ConfigError(f"{where}: width and height must be integers, got {width!r} x {height!r}") from err
-    bad = [name for name, v in (("width", w), ("height", h)) if v <= 0 or v % MULTIPLE]
-    if bad:
-        nearest = tuple(max(MULTIPLE, MULTIPLE * round(v / MULTIPLE)) for v in (w, h))
-        raise ConfigError(
-            f"{where}: {w}x{h} is not a multiple of {MULTIPLE} in {' and '.join(bad)}; "
-            f"the nearest valid size is {nearest[0]}x{nearest[1]}"
-        )
+    try:
+        check_size_multiple(h, w, where)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     return w, h
 
 

@@ -10,7 +10,8 @@ resolution. Protocol (Eigen et al., NIPS 2014; Garg crop): disparity resized to 
 ``predictions=PATH.npz`` scores precomputed depth maps (metres, keys ``depth_00000`` ... in split order, any
 resolution; resized bilinearly to the GT) instead of a checkpoint, e.g. another method's output.
 
-Runs on ``device`` (default: cuda when available). Writes ``<output_dir>/depth_metrics.json`` (metrics, protocol, counts) and ``depth_metrics.md`` (a table row).
+Runs on ``device`` (default: cuda when available). Writes ``<output_dir>/depth_metrics.json`` (metrics, protocol,
+counts) and ``depth_metrics.md`` (a table row).
 Checkpoints are read as data only (``weights_only=True``).
 
 ``task=odometry`` (:func:`superdepth.evaluate_odometry.evaluate_odometry`) scores a pose-stage checkpoint, or
@@ -31,7 +32,7 @@ from typing import Any
 import hydra
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 from rich.progress import track
 
 from superdepth.checkpoint import load_module, resolve_device

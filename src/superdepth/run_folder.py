@@ -9,6 +9,9 @@ by accident.
   guard says so in a warning and goes on.)
 - ``check_fresh_run_folder`` refuses a new (not resumed) run into a folder that already holds a run's
   results (``metrics.json``, ``checkpoints/*.ckpt``) unless ``overwrite=true``, which removes them first.
+- ``requeued_resume``: a job that SLURM requeued (after pre-emption or a time limit) is started again with the
+  same command line, which has no ``ckpt_path=last``; it resumes its folder's last checkpoint instead of being
+  refused (or, with ``overwrite=true``, of wiping its own progress).
 
 Only the process of global rank 0 holds the folder: under DDP the other ranks are started by it (or by
 SLURM beside it) and write into the same folder under its lock.
@@ -26,7 +29,15 @@ from pathlib import Path
 
 from superdepth.errors import RunFolderError
 
-__all__ = ["LOCK_NAME", "RUN_RESULTS", "check_fresh_run_folder", "hold_run_folder", "is_global_rank_zero"]
+__all__ = [
+    "LOCK_NAME",
+    "RUN_RESULTS",
+    "check_fresh_run_folder",
+    "hold_run_folder",
+    "is_global_rank_zero",
+    "requeued_resume",
+    "slurm_restart_count",
+]
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +98,33 @@ def hold_run_folder(run_dir: str | Path) -> Iterator[Path]:
             handle.seek(0)
             handle.truncate()
             fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
+
+
+def slurm_restart_count() -> int:
+    """How many times SLURM has restarted this job (``SLURM_RESTART_COUNT``, set in a requeued job), else 0."""
+    value = os.environ.get("SLURM_RESTART_COUNT", "").strip()
+    return int(value) if value.isdigit() else 0
+
+
+def requeued_resume(run_dir: str | Path, ckpt_path: object) -> str | None:
+    """``"last"`` where a requeued SLURM job with no ``ckpt_path`` finds a checkpoint in its run folder, else None.
+
+    A requeued job runs the same command line again (hydra-submitit-launcher's requeue, or ``scontrol requeue``
+    of an sbatch script), so it names no checkpoint: without this it would be refused as a new run into a folder
+    that holds one. Every rank of a DDP job sees the same environment and folder, so all of them decide alike.
+    """
+    restarts = slurm_restart_count()
+    if ckpt_path not in (None, "", "null") or restarts == 0:
+        return None
+    ckpt_dir = Path(run_dir) / "checkpoints"
+    if not any((ckpt_dir / name).is_file() for name in ("last.ckpt", "last-previous.ckpt")):
+        return None
+    log.warning(
+        "requeued SLURM job (SLURM_RESTART_COUNT=%d): resuming %s from its last checkpoint (ckpt_path=last)",
+        restarts,
+        run_dir,
+    )
+    return "last"
 
 
 def check_fresh_run_folder(run_dir: str | Path, overwrite: bool) -> list[Path]:

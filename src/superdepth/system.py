@@ -24,7 +24,8 @@ same model (see :func:`superdepth.checkpoint.load_module`).
 from __future__ import annotations
 
 import logging
-from typing import Any, Callable, Mapping
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import lightning.pytorch as pl
 import torch
@@ -140,7 +141,7 @@ class SuperDepthModule(pl.LightningModule):
             if self.pose_net is not None:
                 self.pose_net.to(memory_format=torch.channels_last)
 
-    def train(self, mode: bool = True) -> "SuperDepthModule":
+    def train(self, mode: bool = True) -> SuperDepthModule:
         """Lightning switches the whole module to training mode every epoch; a frozen depth net stays in eval."""
         super().train(mode)
         if self.freeze_depth:

@@ -13,7 +13,8 @@ checkpoint, and writes into the Hydra run dir:
 run to resume; ``last-previous.ckpt`` if ``last.ckpt`` is damaged); ``ckpt_path=PATH`` resumes from a file.
 Resuming restores the global step, the optimiser and scheduler state, and the position in the epoch's data
 order. The run holds its folder (``superdepth.run_folder``): a second run there is refused, and a new run into a
-folder that holds one needs ``overwrite=true``. Checkpoints are written atomically
+folder that holds one needs ``overwrite=true``; a requeued SLURM job resumes its folder by itself
+(``run_folder.requeued_resume``). Checkpoints are written atomically
 (``superdepth.checkpoint_io``); SIGTERM writes ``last.ckpt`` and exits 143. See docs/trust_and_durability.md.
 """
 
@@ -50,7 +51,7 @@ from superdepth.checkpoint_io import AtomicCheckpointIO, choose_resume_checkpoin
 from superdepth.config import CONF_DIR, check_train_config, config_summary, quiet_known_warnings
 from superdepth.errors import ConfigError, report_user_errors
 from superdepth.report import constant_depth_baseline, print_run_summary
-from superdepth.run_folder import check_fresh_run_folder, hold_run_folder, is_global_rank_zero
+from superdepth.run_folder import check_fresh_run_folder, hold_run_folder, is_global_rank_zero, requeued_resume
 
 __all__ = ["main", "run"]
 
@@ -73,21 +74,23 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
     if run_dir.exists() and not run_dir.is_dir():
         raise ConfigError(f"hydra.run.dir={run_dir}: is a file, not a folder")
     run_dir.mkdir(parents=True, exist_ok=True)
+    # A job that SLURM requeued runs its command line again: it resumes its own folder (also over overwrite=true).
+    ckpt_path = requeued_resume(run_dir, cfg.get("ckpt_path")) or cfg.get("ckpt_path")
     with contextlib.ExitStack() as stack:
         if is_global_rank_zero():
             # The other DDP ranks are started by this one (or beside it by SLURM) and write under its lock.
             stack.enter_context(hold_run_folder(run_dir))
             remove_stale_partials(run_dir / "checkpoints")
-            if cfg.get("ckpt_path") in (None, ""):
+            if ckpt_path in (None, ""):
                 check_fresh_run_folder(run_dir, overwrite=bool(cfg.get("overwrite")))
-        return _fit_and_test(cfg, run_dir)
+        return _fit_and_test(cfg, run_dir, ckpt_path)
 
 
-def _fit_and_test(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+def _fit_and_test(cfg: DictConfig, run_dir: Path, ckpt_path: Any) -> dict[str, Any]:
     ckpt_dir = run_dir / "checkpoints"
     started = time.perf_counter()
     # Before any data is read: a checkpoint to resume or start from must be whole and trusted.
-    resume_from = _resolve_ckpt_path(cfg.get("ckpt_path"), ckpt_dir)
+    resume_from = _resolve_ckpt_path(ckpt_path, ckpt_dir)
     if cfg.get("init_from"):
         _checked_checkpoint_file("init_from", cfg.init_from)
 

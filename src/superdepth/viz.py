@@ -6,7 +6,7 @@ result can be written with Pillow or handed to TensorBoard unchanged.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch

@@ -14,7 +14,7 @@ sample is scored exactly once and synced metrics equal a single-process run.
 
 from __future__ import annotations
 
-from typing import Iterator
+from collections.abc import Iterator
 
 import torch
 import torch.distributed as dist

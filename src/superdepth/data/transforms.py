@@ -20,6 +20,7 @@ import torch
 from PIL import Image
 from torch import nn
 
+from superdepth.checks import check_image
 from superdepth.geometry.camera import scale_intrinsics
 
 __all__ = [
@@ -215,9 +216,7 @@ class ColourAugmentation(nn.Module):
     def forward(self, batch: Mapping[str, object], generator: torch.Generator | None = None) -> dict[str, object]:
         """Augment ``batch`` (``image`` ``(B, 3, H, W)``, ``context`` ``(B, N, 3, H, W)``, ...); returns a new dict."""
         image = batch["image"]
-        if not isinstance(image, torch.Tensor) or image.dim() != 4 or image.shape[1] != 3:
-            shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
-            raise ValueError(f"batch['image'] must be a (B, 3, H, W) tensor, got {shape}")
+        check_image(image, "batch['image']", channels=3)
         gamma, brightness, colour, apply = self.sample_parameters(image.shape[0], image.device, generator)
         out = dict(batch)
         for key in IMAGE_KEYS:

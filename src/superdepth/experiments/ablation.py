@@ -13,7 +13,8 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -49,9 +50,8 @@ def ablation_runs(
             if variant.init_from not in finished:
                 raise ValueError(f"variant {variant.key}: init_from={variant.init_from} must name an earlier variant")
             parent = finished[variant.init_from]
-            init = [
-                f"init_from={portable_path(parent['checkpoint']) if parent else '<best checkpoint of ' + variant.init_from + '>'}"
-            ]
+            source = portable_path(parent["checkpoint"]) if parent else f"<best checkpoint of {variant.init_from}>"
+            init = [f"init_from={source}"]
         overrides = merge_overrides(base, schedule_overrides(cfg.schedule, cfg.trainer, variant.stage), init, extra)
         run_dir = run_dir_for(cfg.runs_dir, str(variant.experiment), overrides)
         log.info("[%d/%d] %s: %s", number, len(variants), variant.label, run_dir)

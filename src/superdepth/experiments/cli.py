@@ -7,8 +7,9 @@ import argparse
 import logging
 import sys
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -43,7 +44,17 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
         help="training schedule (conf/tables/schedules.yaml); auto: cpu when --trainer cpu",
     )
     parser.add_argument("--runs-dir", help="where the training runs live (shared between the drivers)")
-    parser.add_argument("--output", help="output path prefix of the table files, e.g. results/ablation")
+    parser.add_argument(
+        "--output",
+        help="output path prefix of the table files (default: <runs-dir>/<table>, or the "
+        "table config's output, e.g. results/ablation, with --publish)",
+    )
+    parser.add_argument(
+        "--publish",
+        action="store_true",
+        help="write the tables to the table config's output (results/...), replacing the published "
+        "ones; without it they go beside the runs and results/ is left alone",
+    )
     parser.add_argument("--dry-run", action="store_true", help="print the training commands, train nothing")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars (logs, CI)")
     parser.add_argument(
@@ -145,6 +156,10 @@ def run_driver(
     started = time.perf_counter()
     try:
         cfg = load_table_config(table, args, keys)
+        published = str(cfg.output)
+        if args.output is None and not args.publish:
+            # A draft (a smoke run, a changed setting) never replaces the published tables of results/.
+            cfg.output = str(Path(cfg.runs_dir) / Path(published).name)
         overrides = apply_eval_overrides(cfg, args.overrides)
         result = build(cfg, overrides, dry_run=args.dry_run, progress=not args.no_progress)
     except (RunFailedError, ValueError, FileNotFoundError) as error:
@@ -155,5 +170,7 @@ def run_driver(
     command = " ".join([f"python experiments/{script}.py", *given])
     for path in write(result, cfg, command, time.perf_counter() - started):
         log.info("written: %s", path)
+    if args.output is None and not args.publish:
+        log.info("not published: %s.* unchanged (--publish writes there)", published)
     print(render(result))
     return 0

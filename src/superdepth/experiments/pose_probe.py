@@ -38,9 +38,10 @@ import shlex
 import sys
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -115,7 +116,7 @@ class Triplets:
         return int(self.image.shape[0])
 
     @staticmethod
-    def cat(parts: Sequence["Triplets"]) -> "Triplets":
+    def cat(parts: Sequence[Triplets]) -> Triplets:
         """The triplets of several drives as one set (drive ranges shifted to their new rows)."""
         drives, offset = [], 0
         for part in parts:

@@ -21,8 +21,9 @@ import os
 import shlex
 import subprocess
 import sys
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 from hydra import compose, initialize_config_dir
 
@@ -149,7 +150,7 @@ _EVALUATIONS = {
 
 
 def evaluation_dir(run_dir: str | Path, task: str = "depth") -> Path:
-    """Where :func:`evaluate_run` writes the evaluation of ``task`` of a run: ``<run_dir>/eval`` or ``eval_odometry``."""
+    """Where :func:`evaluate_run` writes a run's evaluation of ``task``: ``<run_dir>/eval`` or ``eval_odometry``."""
     if task not in _EVALUATIONS:
         raise ValueError(f"evaluate_run: task must be one of {sorted(_EVALUATIONS)}, got {task!r}")
     return Path(run_dir) / _EVALUATIONS[task][0]

@@ -9,8 +9,9 @@ both bold, as in the paper's tables.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 __all__ = ["Column", "DEPTH_COLUMNS", "best_rows", "latex_table", "markdown_table"]
 

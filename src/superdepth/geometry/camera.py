@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import torch
 
+from superdepth.checks import check_image, check_number, check_shape, check_tensor
+
 __all__ = [
     "scale_intrinsics",
     "crop_intrinsics",
@@ -20,29 +22,6 @@ __all__ = [
 ]
 
 ScalarOrBatch = float | int | torch.Tensor
-
-
-def _check_tensor(value: object, name: str) -> torch.Tensor:
-    if not isinstance(value, torch.Tensor):
-        raise TypeError(f"{name} must be a torch.Tensor, got {type(value).__name__}")
-    return value
-
-
-def _check_matrices(matrix: object, name: str, rows: int, cols: int, batched: bool) -> torch.Tensor:
-    """Validate a stack of ``rows x cols`` matrices: ``(B, rows, cols)`` if ``batched``, else ``(..., rows, cols)``."""
-    matrix = _check_tensor(matrix, name)
-    expected = f"(B, {rows}, {cols})" if batched else f"(..., {rows}, {cols})"
-    if matrix.shape[-2:] != (rows, cols) or (batched and matrix.dim() != 3) or matrix.dim() < 2:
-        raise ValueError(f"{name} must have shape {expected}, got {tuple(matrix.shape)}")
-    return matrix
-
-
-def _check_image(image: object, name: str, channels: int | None) -> torch.Tensor:
-    image = _check_tensor(image, name)
-    expected = f"(B, {channels if channels is not None else 'C'}, H, W)"
-    if image.dim() != 4 or (channels is not None and image.shape[1] != channels):
-        raise ValueError(f"{name} must have shape {expected}, got {tuple(image.shape)}")
-    return image
 
 
 def _per_batch(value: ScalarOrBatch, name: str, batch: int, like: torch.Tensor) -> torch.Tensor:
@@ -72,7 +51,7 @@ def scale_intrinsics(K: torch.Tensor, scale_x: ScalarOrBatch, scale_y: ScalarOrB
     Returns:
         ``(B, 3, 3)`` intrinsics in pixels of the resized image (a new tensor; ``K`` is unchanged).
     """
-    K = _check_matrices(K, "K", 3, 3, batched=False)
+    K = check_shape(K, "K", ("...", 3, 3))
     leading = K.shape[:-2]
     flat = K.reshape(-1, 3, 3)
     batch = flat.shape[0]
@@ -104,7 +83,7 @@ def crop_intrinsics(K: torch.Tensor, left: ScalarOrBatch, top: ScalarOrBatch) ->
     Returns:
         ``(B, 3, 3)`` intrinsics of the cropped image: ``cx' = cx - left``, ``cy' = cy - top``.
     """
-    K = _check_matrices(K, "K", 3, 3, batched=False)
+    K = check_shape(K, "K", ("...", 3, 3))
     leading = K.shape[:-2]
     flat = K.reshape(-1, 3, 3)
     batch = flat.shape[0]
@@ -139,8 +118,8 @@ def backproject(depth: torch.Tensor, K_inv: torch.Tensor) -> torch.Tensor:
     Returns:
         ``(B, 3, H, W)`` points ``(X, Y, Z)`` in the camera frame, metres, with ``Z = depth``.
     """
-    depth = _check_image(depth, "depth", channels=1)
-    K_inv = _check_matrices(K_inv, "K_inv", 3, 3, batched=True)
+    depth = check_image(depth, "depth", channels=1)
+    K_inv = check_shape(K_inv, "K_inv", ("B", 3, 3))
     batch, _, height, width = depth.shape
     if K_inv.shape[0] != batch:
         raise ValueError(f"K_inv must have shape ({batch}, 3, 3) to match depth, got {tuple(K_inv.shape)}")
@@ -163,8 +142,8 @@ def project(points: torch.Tensor, K: torch.Tensor, eps: float = 1e-6) -> tuple[t
         ``pixels`` ``(B, 2, H, W)`` as ``(u, v)`` in pixels, and ``z`` ``(B, 1, H, W)``, the points' camera-frame
         depth in metres (unclamped).
     """
-    points = _check_image(points, "points", channels=3)
-    K = _check_matrices(K, "K", 3, 3, batched=True)
+    points = check_image(points, "points", channels=3)
+    K = check_shape(K, "K", ("B", 3, 3))
     batch, _, height, width = points.shape
     if K.shape[0] != batch:
         raise ValueError(f"K must have shape ({batch}, 3, 3) to match points, got {tuple(K.shape)}")
@@ -190,12 +169,6 @@ def _broadcast_calibration(value: ScalarOrBatch, name: str, data: torch.Tensor) 
     raise TypeError(f"{name} must be a float or a torch.Tensor, got {type(value).__name__}")
 
 
-def _check_width(width: int | float) -> float:
-    if isinstance(width, bool) or not isinstance(width, (int, float)) or width <= 0:
-        raise ValueError(f"width must be a positive number of pixels, got {width!r}")
-    return float(width)
-
-
 def disparity_to_depth(
     disparity: torch.Tensor,
     focal: ScalarOrBatch,
@@ -217,10 +190,11 @@ def disparity_to_depth(
     Returns:
         depth in metres, same shape as ``disparity``.
     """
-    disparity = _check_tensor(disparity, "disparity")
+    disparity = check_tensor(disparity, "disparity")
     f = _broadcast_calibration(focal, "focal", disparity)
     b = _broadcast_calibration(baseline, "baseline", disparity)
-    return f * b / (disparity.clamp(min=min_disparity) * _check_width(width))
+    width = check_number(width, "width", positive=True, expected="a positive number of pixels")
+    return f * b / (disparity.clamp(min=min_disparity) * width)
 
 
 def depth_to_disparity(
@@ -242,7 +216,8 @@ def depth_to_disparity(
     Returns:
         disparity as a fraction of image width, same shape as ``depth``.
     """
-    depth = _check_tensor(depth, "depth")
+    depth = check_tensor(depth, "depth")
     f = _broadcast_calibration(focal, "focal", depth)
     b = _broadcast_calibration(baseline, "baseline", depth)
-    return f * b / (depth.clamp(min=min_depth) * _check_width(width))
+    width = check_number(width, "width", positive=True, expected="a positive number of pixels")
+    return f * b / (depth.clamp(min=min_depth) * width)

@@ -9,7 +9,7 @@ Poses are ``(..., 4, 4)`` homogeneous matrices ``[[R, t], [0, 1]]``; functions t
 ``(..., 3, 4)`` form ``[R | t]`` and always return ``(..., 4, 4)``. Translations are in metres.
 
 The quaternion conversions are kornia's (``kornia.geometry.conversions``), whose conventions match ours exactly
-(checked in ``tests/test_geometry_pose.py``): ``quaternion_log_to_exp`` is the map above, finite gradients at
+(checked in ``tests/geometry/test_pose.py``): ``quaternion_log_to_exp`` is the map above, finite gradients at
 ``v = 0``; ``rotation_matrix_to_quaternion`` takes the trace branch when ``trace(R) > 0`` and otherwise the branch
 of the largest diagonal entry (Shepperd-style), so it never divides by a vanishing component and is stable at and
 near 180 degrees. What kornia leaves to the caller, and this module adds, is the choice of the
@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import torch
 from kornia.geometry import conversions
+
+from superdepth.checks import check_shape, check_tensor
 
 __all__ = [
     "log_quaternion_to_quaternion",
@@ -35,17 +37,12 @@ __all__ = [
 
 
 def _check_last_dim(value: object, name: str, size: int) -> torch.Tensor:
-    if not isinstance(value, torch.Tensor):
-        raise TypeError(f"{name} must be a torch.Tensor, got {type(value).__name__}")
-    if value.dim() < 1 or value.shape[-1] != size:
-        raise ValueError(f"{name} must have shape (..., {size}), got {tuple(value.shape)}")
-    return value
+    return check_shape(value, name, ("...", size))
 
 
 def _as_homogeneous(pose: object, name: str) -> torch.Tensor:
     """Validate a ``(..., 4, 4)`` or ``(..., 3, 4)`` pose and return it as ``(..., 4, 4)``."""
-    if not isinstance(pose, torch.Tensor):
-        raise TypeError(f"{name} must be a torch.Tensor, got {type(pose).__name__}")
+    pose = check_tensor(pose, name)
     if pose.dim() < 2 or pose.shape[-2:] not in ((4, 4), (3, 4)):
         raise ValueError(f"{name} must have shape (..., 4, 4) or (..., 3, 4), got {tuple(pose.shape)}")
     if pose.shape[-2] == 4:
@@ -109,10 +106,7 @@ def matrix_to_log_quaternion(rotation: torch.Tensor) -> torch.Tensor:
         identity (finite gradients at ``R = I``) and near / at 180 degrees, where ``v`` and ``-v`` of length
         ``pi/2`` are the same rotation and either may be returned.
     """
-    if not isinstance(rotation, torch.Tensor):
-        raise TypeError(f"rotation must be a torch.Tensor, got {type(rotation).__name__}")
-    if rotation.dim() < 2 or rotation.shape[-2:] != (3, 3):
-        raise ValueError(f"rotation must have shape (..., 3, 3), got {tuple(rotation.shape)}")
+    rotation = check_shape(rotation, "rotation", ("...", 3, 3))
     return quaternion_to_log_quaternion(conversions.rotation_matrix_to_quaternion(rotation))
 
 

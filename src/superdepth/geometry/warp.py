@@ -16,6 +16,7 @@ import contextlib
 import torch
 import torch.nn.functional as F
 
+from superdepth.checks import check_image, check_tensor
 from superdepth.geometry.camera import backproject, project
 
 __all__ = ["stereo_warp", "view_warp", "autocast_disabled", "STEREO_DIRECTIONS", "PADDING_MODES"]
@@ -36,17 +37,6 @@ def autocast_disabled(device: torch.device) -> contextlib.AbstractContextManager
 def _compute_dtype(*tensors: torch.Tensor) -> torch.dtype:
     """float64 if any input is float64, else float32."""
     return torch.float64 if any(t.dtype == torch.float64 for t in tensors) else torch.float32
-
-
-def _check_image(image: object, name: str, channels: int | None = None) -> torch.Tensor:
-    if not isinstance(image, torch.Tensor):
-        raise TypeError(f"{name} must be a torch.Tensor, got {type(image).__name__}")
-    if image.dim() != 4 or (channels is not None and image.shape[1] != channels):
-        expected = f"(B, {channels if channels is not None else 'C'}, H, W)"
-        raise ValueError(f"{name} must have shape {expected}, got {tuple(image.shape)}")
-    if not image.is_floating_point():
-        raise TypeError(f"{name} must be a floating-point tensor, got {image.dtype}")
-    return image
 
 
 def _check_padding_mode(padding_mode: str) -> None:
@@ -80,8 +70,8 @@ def stereo_warp(
         ``(B, C, H, W)`` warped image, float32 (float64 if an input is float64); bilinear, differentiable in
         ``source`` and ``disparity``.
     """
-    source = _check_image(source, "source")
-    disparity = _check_image(disparity, "disparity", channels=1)
+    source = check_image(source, "source", floating=True)
+    disparity = check_image(disparity, "disparity", channels=1, floating=True)
     batch, _, height, width = source.shape
     if disparity.shape != (batch, 1, height, width):
         raise ValueError(
@@ -105,8 +95,7 @@ def stereo_warp(
 
 
 def _check_pose_batch(pose: object, batch: int) -> torch.Tensor:
-    if not isinstance(pose, torch.Tensor):
-        raise TypeError(f"T_target_to_source must be a torch.Tensor, got {type(pose).__name__}")
+    pose = check_tensor(pose, "T_target_to_source")
     if pose.dim() != 3 or pose.shape[0] != batch or pose.shape[1:] not in ((4, 4), (3, 4)):
         raise ValueError(
             f"T_target_to_source must have shape ({batch}, 4, 4) or ({batch}, 3, 4) to match source, "
@@ -150,8 +139,8 @@ def view_warp(
     that read real pixels removes the bias; ``padding_mode="border"`` (the default) also keeps the padding
     out of the 3x3 SSIM windows next to the masked pixels.
     """
-    source = _check_image(source, "source")
-    depth = _check_image(depth, "depth", channels=1)
+    source = check_image(source, "source", floating=True)
+    depth = check_image(depth, "depth", channels=1, floating=True)
     batch, _, height, width = source.shape
     if depth.shape != (batch, 1, height, width):
         raise ValueError(

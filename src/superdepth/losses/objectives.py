@@ -8,6 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from superdepth.checks import check_image, check_number, check_same_shape, check_shape
 from superdepth.geometry.warp import STEREO_DIRECTIONS, stereo_warp, view_warp
 from superdepth.losses.photometric import photometric_error
 from superdepth.losses.regularizers import edge_aware_smoothness, occlusion_regularization
@@ -16,36 +17,26 @@ MULTI_VIEW_REDUCTIONS = ("mean", "min")
 
 
 def _check_alpha(alpha: float) -> float:
-    if isinstance(alpha, bool) or not isinstance(alpha, (int, float)):
-        raise TypeError(f"alpha must be a float in [0, 1], got {type(alpha).__name__}")
-    if not 0.0 <= alpha <= 1.0:
-        raise ValueError(f"alpha must lie in [0, 1], got {alpha}")
-    return float(alpha)
+    return check_number(alpha, "alpha", minimum=0.0, maximum=1.0, expected="a float in [0, 1]")
 
 
 def _check_weight(value: float, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise TypeError(f"{name} must be a non-negative float, got {type(value).__name__}")
-    if value < 0.0:
-        raise ValueError(f"{name} must be non-negative, got {value}")
-    return float(value)
+    return check_number(value, name, minimum=0.0, expected="a non-negative float")
 
 
 def _check_tensor(value: Tensor, name: str, expected: str, dims: int) -> None:
-    if not isinstance(value, Tensor):
-        raise TypeError(f"{name} must be a torch.Tensor of shape {expected}, got {type(value).__name__}")
-    if value.dim() != dims:
-        raise ValueError(f"{name} must have shape {expected}, got {tuple(value.shape)}")
+    """``value`` has ``dims`` dimensions; ``expected`` (e.g. ``"(B, 1, h, w)"``) names them in the message (the
+    sizes are checked by the caller, with a message of its own)."""
+    names = tuple(expected.strip("()").split(", "))
+    if len(names) != dims:
+        raise ValueError(f"expected {expected} names {len(names)} dimensions, not {dims}")
+    check_shape(value, name, names)
 
 
 def _check_stereo_pair(target: Tensor, source: Tensor) -> None:
-    _check_tensor(target, "target", "(B, C, H, W)", 4)
-    _check_tensor(source, "source", "(B, C, H, W)", 4)
-    if target.shape != source.shape:
-        raise ValueError(
-            f"target and source must have the same shape (B, C, H, W), got {tuple(target.shape)} "
-            f"and {tuple(source.shape)}"
-        )
+    check_image(target, "target")
+    check_image(source, "source")
+    check_same_shape(target, source, ("target", "source"), " (B, C, H, W)")
 
 
 def _check_level_disparity(disparity: Tensor, image: Tensor, name: str) -> None:

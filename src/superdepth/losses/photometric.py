@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-import torch
 import torch.nn.functional as F
 from torch import Tensor
+
+from superdepth.checks import check_image, check_same_shape
 
 # Stabilisers of SSIM for images in [0, 1] (data range L = 1): C1 = (0.01 L)^2, C2 = (0.03 L)^2.
 SSIM_C1 = 0.01**2
@@ -13,14 +14,8 @@ SSIM_C2 = 0.03**2
 
 def _check_image_pair(x: Tensor, y: Tensor, names: tuple[str, str]) -> None:
     for value, name in zip((x, y), names):
-        if not isinstance(value, Tensor):
-            raise TypeError(f"{name} must be a torch.Tensor, got {type(value).__name__}")
-        if value.dim() != 4:
-            raise ValueError(f"{name} must have shape (B, C, H, W), got {tuple(value.shape)}")
-    if x.shape != y.shape:
-        raise ValueError(
-            f"{names[0]} and {names[1]} must have the same shape, got {tuple(x.shape)} and {tuple(y.shape)}"
-        )
+        check_image(value, name)
+    check_same_shape(x, y, names)
 
 
 def _local_mean(image: Tensor) -> Tensor:

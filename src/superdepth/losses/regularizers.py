@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from torch import Tensor
 
+from superdepth.checks import check_image, check_tensor
+
 
 def _check_disparity(disparity: Tensor) -> None:
-    if not isinstance(disparity, Tensor):
-        raise TypeError(f"disparity must be a torch.Tensor, got {type(disparity).__name__}")
-    if disparity.dim() != 4 or disparity.shape[1] != 1:
-        raise ValueError(f"disparity must have shape (B, 1, H, W), got {tuple(disparity.shape)}")
+    check_image(disparity, "disparity", channels=1)
 
 
 def edge_aware_smoothness(disparity: Tensor, image: Tensor, mean_normalize: bool = False) -> Tensor:
@@ -30,8 +29,7 @@ def edge_aware_smoothness(disparity: Tensor, image: Tensor, mean_normalize: bool
         Scalar tensor.
     """
     _check_disparity(disparity)
-    if not isinstance(image, Tensor):
-        raise TypeError(f"image must be a torch.Tensor, got {type(image).__name__}")
+    check_tensor(image, "image")
     if image.dim() != 4 or image.shape[0] != disparity.shape[0] or image.shape[-2:] != disparity.shape[-2:]:
         raise ValueError(
             f"image must have shape (B, C, H, W) = ({disparity.shape[0]}, C, {disparity.shape[2]}, "

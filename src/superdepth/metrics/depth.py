@@ -7,7 +7,8 @@ synchronises across processes.
 
 from __future__ import annotations
 
-from typing import Any, Sequence, Union
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -15,9 +16,10 @@ import torch.nn.functional as F
 from torchmetrics import Metric
 from torchmetrics.utilities import dim_zero_cat
 
+from superdepth.checks import check_shape
 from superdepth.geometry.camera import disparity_to_depth
 
-ArrayLike = Union[np.ndarray, torch.Tensor]
+ArrayLike = np.ndarray | torch.Tensor
 
 DEPTH_ERROR_NAMES: tuple[str, ...] = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
 CROP_NAMES: tuple[str | None, ...] = ("garg", "eigen", None)
@@ -153,9 +155,7 @@ def disparity_to_depth_at_gt_resolution(
     """
     # The protocol's order (resize the disparity to the GT resolution, then convert with the GT-width focal
     # length) is part of the evaluation, so it lives here; the conversion itself is geometry's.
-    if not isinstance(disparity, torch.Tensor) or disparity.ndim != 4 or disparity.shape[1] != 1:
-        shape = tuple(disparity.shape) if isinstance(disparity, torch.Tensor) else type(disparity).__name__
-        raise ValueError(f"disparity must be a tensor of shape (B, 1, h, w), got {shape}")
+    check_shape(disparity, "disparity", ("B", 1, "h", "w"))
     if len(gt_size) != 2 or min(int(gt_size[0]), int(gt_size[1])) <= 0:
         raise ValueError(f"gt_size must be (H, W) with positive entries, got {tuple(gt_size)}")
     # Zero disparity is a valid prediction (sky, infinitely far): it converts to a large finite depth that

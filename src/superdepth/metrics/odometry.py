@@ -7,12 +7,12 @@ Poses are camera-to-world, (N, 3, 4) or (N, 4, 4).
 
 from __future__ import annotations
 
-from typing import Sequence, Union
+from collections.abc import Sequence
 
 import numpy as np
 import torch
 
-ArrayLike = Union[np.ndarray, torch.Tensor]
+ArrayLike = np.ndarray | torch.Tensor
 
 KITTI_SEGMENT_LENGTHS: tuple[int, ...] = (100, 200, 300, 400, 500, 600, 700, 800)
 ALIGNMENTS: tuple[str, ...] = ("none", "scale", "se3", "sim3")

@@ -59,26 +59,20 @@ its skip's size rather than assumed to match.
 from __future__ import annotations
 
 import math
-
 from collections.abc import Sequence
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from superdepth.checks import SIZE_MULTIPLE, check_image, nearest_valid_size
 from superdepth.networks.upsamplers import UpsamplerFactory, build_upsampler
 
 ENCODER_CHANNELS = (32, 64, 128, 256, 512, 512, 512)
 ENCODER_KERNELS = (7, 5, 3, 3, 3, 3, 3)
 DECODER_CHANNELS = (512, 512, 256, 128, 64, 32, 16)  # decoder levels at strides 64, 32, ..., 2, 1
-SIZE_MULTIPLE = 32
 MAX_SCALES = 4
 DISP_RESOLUTIONS = ("full", "native")
-
-
-def nearest_valid_size(height: int, width: int, multiple: int = SIZE_MULTIPLE) -> tuple[int, int]:
-    """The closest ``(height, width)`` that are positive multiples of ``multiple`` (ties round up)."""
-    return tuple(max(multiple, ((n + multiple // 2) // multiple) * multiple) for n in (height, width))
 
 
 def _conv_elu(in_channels: int, out_channels: int, kernel_size: int, stride: int = 1) -> nn.Sequential:
@@ -232,10 +226,7 @@ class DispNet(nn.Module):
 
     def check_input(self, image: torch.Tensor) -> None:
         """Raise a ``ValueError`` naming the nearest valid size unless ``image`` is (B, 3, 32k, 32l)."""
-        if not isinstance(image, torch.Tensor):
-            raise TypeError(f"image must be a torch.Tensor, got {type(image).__name__}")
-        if image.dim() != 4 or image.shape[1] != 3:
-            raise ValueError(f"image must have shape (B, 3, H, W), got {tuple(image.shape)}")
+        check_image(image, "image", channels=3)
         height, width = image.shape[-2:]
         if height % SIZE_MULTIPLE or width % SIZE_MULTIPLE:
             valid_h, valid_w = nearest_valid_size(int(height), int(width))

@@ -16,6 +16,8 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
+from superdepth.checks import check_image, check_tensor
+
 
 def border_ramps(
     width: int, dtype: torch.dtype = torch.float32, device: torch.device | str | None = None
@@ -51,11 +53,8 @@ def blend_flipped(disp: torch.Tensor, disp_flipped_back: torch.Tensor) -> torch.
     both inputs. Written as ``mean + m_r (d - mean) + m_l (d_f - mean)`` (the same expression) so that
     ``d == d_f`` returns ``d`` bit for bit.
     """
-    if not isinstance(disp, torch.Tensor) or not isinstance(disp_flipped_back, torch.Tensor):
-        raise TypeError(
-            f"disp and disp_flipped_back must be tensors, got {type(disp).__name__} and "
-            f"{type(disp_flipped_back).__name__}"
-        )
+    check_tensor(disp, "disp")
+    check_tensor(disp_flipped_back, "disp_flipped_back")
     if disp.shape != disp_flipped_back.shape or disp.dim() < 2:
         raise ValueError(
             "disp and disp_flipped_back must have the same shape (B, 1, H, W), got "
@@ -83,9 +82,9 @@ class FlipAugmentation(nn.Module):
     per layer), so the wrapped network must not mix samples across the batch (DispNet does not; a
     network with batch normalisation would see both views in its statistics). The second output is
     flipped back with ``torch.flip`` (the paper's ``index_select`` on reversed indices is the same
-    operation) and everything is differentiable, so gradients reach ``depth_net`` through both passes. With ``enabled=False`` it is
-    ``depth_net(image)`` unchanged. The non-differentiable test-time baseline is :meth:`post_process`
-    (or :func:`flip_post_process` for a bare network).
+    operation) and everything is differentiable, so gradients reach ``depth_net`` through both passes. With
+    ``enabled=False`` it is ``depth_net(image)`` unchanged. The non-differentiable test-time baseline is
+    :meth:`post_process` (or :func:`flip_post_process` for a bare network).
     """
 
     def __init__(self, depth_net: nn.Module, enabled: bool = True) -> None:
@@ -109,9 +108,7 @@ class FlipAugmentation(nn.Module):
             return self._fused(image)
 
     def _fused(self, image: torch.Tensor) -> list[torch.Tensor] | torch.Tensor:
-        if not isinstance(image, torch.Tensor) or image.dim() != 4:
-            shape = tuple(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
-            raise ValueError(f"image must have shape (B, C, H, W), got {shape}")
+        check_image(image, "image")
         batch = image.shape[0]
         outputs = self.depth_net(torch.cat([image, image.flip(-1)], dim=0))
         fused = [blend_flipped(d[:batch], d[batch:].flip(-1)) for d in _as_scale_list(outputs, "depth_net")]

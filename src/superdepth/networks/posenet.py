@@ -28,6 +28,7 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
+from superdepth.checks import check_image, check_tensor
 from superdepth.geometry.pose import pose_vec_to_matrix
 
 POSE_CHANNELS = (16, 32, 64, 128, 256, 256, 256)
@@ -106,11 +107,8 @@ class PoseNet(nn.Module):
         nn.init.zeros_(self.pose_head.bias)
 
     def forward(self, target: torch.Tensor, context: torch.Tensor) -> PoseOutput:
-        for name, value in (("target", target), ("context", context)):
-            if not isinstance(value, torch.Tensor):
-                raise TypeError(f"{name} must be a torch.Tensor, got {type(value).__name__}")
-        if target.dim() != 4 or target.shape[1] != self.in_channels:
-            raise ValueError(f"target must have shape (B, {self.in_channels}, H, W), got {tuple(target.shape)}")
+        check_tensor(context, "context")
+        check_image(target, "target", channels=self.in_channels)
         batch, _, height, width = target.shape
         expected = (batch, self.num_context, self.in_channels, height, width)
         if tuple(context.shape) != expected:

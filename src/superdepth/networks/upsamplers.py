@@ -30,16 +30,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from superdepth.checks import check_int
+
 UpsamplerFactory = Callable[[int, int, int], "Upsampler"]
 
 
 def _check_positive_int(name: str, value: object, minimum: int = 1) -> int:
-    # bool is an int subclass; True as a channel count is always a mistake.
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise TypeError(f"{name} must be an int, got {type(value).__name__} ({value!r})")
-    if value < minimum:
-        raise ValueError(f"{name} must be >= {minimum}, got {value}")
-    return value
+    return check_int(value, name, minimum=minimum)
 
 
 class Upsampler(nn.Module, abc.ABC):

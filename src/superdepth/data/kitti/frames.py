@@ -360,7 +360,8 @@ class StereoFrameDataset(Dataset):
                 # A rectified calibration holds at its own image size only: scaling K from that size to the training
                 # size would give this image a wrong focal length (an 80x24 image in a 160x48 drive: twice the focal).
                 raise DataError(
-                    f"{path}: image is {image.width}x{image.height} px, but {source} is {expected[0]}x{expected[1]} px; "
+                    f"{path}: image is {image.width}x{image.height} px, but {source} is "
+                    f"{expected[0]}x{expected[1]} px; "
                     "every image of a drive must have its calibration's size"
                 )
             view, K = resize_view(image, K_raw, self.width, self.height)

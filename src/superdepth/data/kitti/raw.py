@@ -195,7 +195,8 @@ class KittiRawDataset(StereoFrameDataset):
         height, width: training resolution, pixels.
         dense_gt_root: optional KITTI depth-benchmark root for ``gt="dense_png"``.
         **kwargs: ``context_offsets``, ``context_stereo``, ``edge_policy``, ``gt``, ``poses``,
-            ``flip_probability``, ``flip_mode``, ``validate`` of :class:`~superdepth.data.kitti.frames.StereoFrameDataset`.
+            ``flip_probability``, ``flip_mode``, ``validate``, ``view_cache_mb`` of
+            :class:`~superdepth.data.kitti.frames.StereoFrameDataset`.
     """
 
     def __init__(

@@ -120,7 +120,8 @@ def _image_path_entry(image_path: str, line_number: int, split_file: Path) -> Sp
     _check_relative(folder, f"{split_file}:{line_number}")
     if camera_text not in ("2", "3") or not stem.isdigit() or folder.count("/") != 1:
         raise DataError(
-            f"{split_file}:{line_number}: expected '<date>/<drive>_sync/image_02/data/<frame>.<ext>', got {image_path!r}"
+            f"{split_file}:{line_number}: expected '<date>/<drive>_sync/image_02/data/<frame>.<ext>', "
+            f"got {image_path!r}"
         )
     return SplitEntry(folder, int(stem), "l" if camera_text == "2" else "r", line_number, split_file)
 

@@ -90,8 +90,9 @@ def cam_to_cam_text(
     projections: list[np.ndarray],
     camera_offsets: list[np.ndarray],
 ) -> str:
-    """calib_cam_to_cam.txt. K, projections: 0-based (converted on writing); P_rect_00..03 (3, 4); camera_offsets: T_00..T_03 (3,),
-    each camera's translation relative to camera 0 (unrectified), KITTI's sign convention."""
+    """calib_cam_to_cam.txt. K, projections: 0-based (converted on writing); P_rect_00..03 (3, 4);
+    camera_offsets: T_00..T_03 (3,), each camera's translation relative to camera 0 (unrectified), KITTI's sign
+    convention."""
     lines = [f"calib_time: {CALIB_TIME}", "corner_dist: 9.950000000000e-02"]
     for cam in range(4):
         lines += [

@@ -6,7 +6,7 @@ primitives first, and skipped outright when everything in its rectangle is alrea
 result is, per ray, the parameter t of the first hit and the index of the primitive hit (of equally
 near ones, the first in depth order). cast() draws boxes one by one and the small spheres and
 cylinders in one batch, with intersect()'s arithmetic, so its result is bit for bit that of the
-plain loop over intersect() (tests/test_synthetic_render_speed.py checks it).
+plain loop over intersect() (tests/data/test_synthetic_render_speed.py checks it).
 """
 
 from __future__ import annotations

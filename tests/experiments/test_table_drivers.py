@@ -17,7 +17,8 @@ from superdepth.experiments.cli import merge_overrides, override_key, schedule_o
 from superdepth.experiments.runs import RunFailedError, portable_path, run_dir_for, run_key, train_or_reuse
 from superdepth.experiments.tables import Column, best_rows, latex_table, markdown_table
 
-from run_helpers import tiny_world_overrides
+from helpers import REPO_ROOT
+from helpers.runs import tiny_world_overrides
 
 COLUMNS = (Column("name", "Name"), Column("err", "Err", better="lower"), Column("acc", "Acc", better="higher"))
 
@@ -217,6 +218,40 @@ def test_a_second_ablation_reuses_every_run_and_the_sweep_shares_the_baseline(
     assert sweep["relative_change_percent"][0] == {k: 0.0 for k in resolution_sweep.PLOTTED}
     assert sweep_output.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert len(list(runs.iterdir())) == 5
+
+
+@pytest.mark.slow
+def test_without_publish_the_tables_go_beside_the_runs_and_results_is_untouched(
+    tiny_ablation, tiny_run_overrides, tmp_path, monkeypatch
+):
+    runs, _ = tiny_ablation
+    monkeypatch.chdir(tmp_path)  # the table config's output, results/ablation, is relative to the working folder
+    monkeypatch.setattr(subprocess, "run", lambda command, **kw: pytest.fail(f"trained: {command}"))  # all reused
+    assert ablation.main(["--runs-dir", str(runs), "--no-progress", *tiny_run_overrides]) == 0
+    assert not (tmp_path / "results").exists()
+    assert (runs / "ablation.md").is_file() and (runs / "ablation.json").is_file()
+    assert ablation.main(["--runs-dir", str(runs), "--no-progress", "--publish", *tiny_run_overrides]) == 0
+    published = json.loads((tmp_path / "results" / "ablation.json").read_text())
+    assert published["rows"] == json.loads((runs / "ablation.json").read_text())["rows"]
+
+
+@pytest.mark.parametrize(
+    "make_arguments, publishes",
+    [
+        (["ablation-table"], True),
+        (["odometry-table"], True),
+        (["ablation-table", "ARGS=trainer.max_steps=5 resolution=128x64"], False),  # the documented smoke run
+        (["resolution-sweep", "ARGS=trainer.max_steps=5"], False),
+        (["odometry-table", "ARGS=trainer.max_steps=5", "PUBLISH=--publish"], True),
+    ],
+)
+def test_the_makefile_publishes_the_default_tables_only(make_arguments, publishes):
+    # make -n prints the driver's command line without running it.
+    printed = subprocess.run(
+        ["make", "-n", "-C", str(REPO_ROOT), *make_arguments], capture_output=True, text=True, check=True
+    ).stdout
+    driver = [line for line in printed.splitlines() if "experiments/" in line]
+    assert len(driver) == 1 and ("--publish" in driver[0].split()) == publishes, printed
 
 
 def test_a_failing_run_stops_the_driver_with_status_1_and_names_the_run(tmp_path, caplog):

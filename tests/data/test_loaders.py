@@ -7,12 +7,13 @@ import logging
 import numpy as np
 import pytest
 import torch
-from data_kitti_tree import write_odometry_tree, write_raw_tree, write_split
 
 from superdepth.data.datamodule import KittiDataModule, collate_samples
 from superdepth.data.kitti.export_gt import export_gt_depths, main, read_gt_npz
 from superdepth.data.kitti.odometry import KittiOdometryDataset, OdometrySequence
 from superdepth.data.kitti.raw import KittiRawDataset, RawLayout, oxts_to_pose
+
+from helpers.kitti_tree import write_odometry_tree, write_raw_tree, write_split
 
 DRIVE_A = "2011_09_26/2011_09_26_drive_0001_sync"
 DRIVE_B = "2011_09_26/2011_09_26_drive_0002_sync"

@@ -7,12 +7,13 @@ import pickle
 import numpy as np
 import pytest
 import torch
-from data_kitti_tree import write_raw_tree, write_split
 from PIL import Image
 
 from superdepth.data.datamodule import KittiDataModule
 from superdepth.data.kitti.raw import KittiRawDataset
 from superdepth.data.view_cache import ViewCache
+
+from helpers.kitti_tree import write_raw_tree, write_split
 
 DRIVE = "2011_09_26/2011_09_26_drive_0001_sync"
 H, W = 8, 24

@@ -24,9 +24,11 @@ from superdepth.data.kitti.splits import read_split_file
 from superdepth.data.synthetic import ensure_world
 from superdepth.geometry.warp import stereo_warp, view_warp
 
+from helpers import REPO_ROOT
+
 TINY = dict(drives=3, frames=5, width=160, height=48, seed=0, progress=False, odometry=True, odometry_frames=6)
 H, W = 40, 128  # a different aspect ratio than the world's 160 x 48, so x and y scale differently
-CONF = Path(__file__).resolve().parents[1] / "conf" / "data"
+CONF = REPO_ROOT / "conf" / "data"
 
 
 @pytest.fixture(scope="module")

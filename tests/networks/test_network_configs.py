@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
@@ -14,7 +12,9 @@ from torch import nn
 from superdepth.networks.dispnet import DispNet
 from superdepth.networks.upsamplers import UPSAMPLERS
 
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+from helpers import REPO_ROOT
+
+CONF_DIR = REPO_ROOT / "conf"
 
 
 def _compose_upsampler(name: str):

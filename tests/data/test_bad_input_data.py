@@ -11,7 +11,6 @@ import os
 
 import numpy as np
 import pytest
-from data_kitti_tree import write_odometry_tree, write_raw_tree, write_split
 from PIL import Image
 
 from superdepth.data.kitti.calib import CalibrationError, read_odometry_calibration, read_raw_calibration
@@ -22,6 +21,8 @@ from superdepth.data.kitti.raw import KittiRawDataset
 from superdepth.data.kitti.splits import read_split_file
 from superdepth.data.kitti.velodyne import read_velodyne_points
 from superdepth.errors import DataError, SuperDepthError
+
+from helpers.kitti_tree import write_odometry_tree, write_raw_tree, write_split
 
 DATE = "2011_09_26"
 DRIVE = f"{DATE}/{DATE}_drive_0001_sync"

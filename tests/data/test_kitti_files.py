@@ -7,14 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from data_kitti_tree import (
-    KITTI_BASELINE,
-    KITTI_CAM_TO_CAM,
-    KITTI_VELO_TO_CAM,
-    small_calibration,
-    write_raw_tree,
-    write_split,
-)
 from PIL import Image
 
 from superdepth.data.kitti.calib import (
@@ -26,6 +18,15 @@ from superdepth.data.kitti.calib import (
 from superdepth.data.kitti.raw import KittiRawDataset
 from superdepth.data.kitti.splits import MissingFilesError, read_split_file
 from superdepth.data.kitti.velodyne import read_depth_png, velodyne_to_depth
+
+from helpers.kitti_tree import (
+    KITTI_BASELINE,
+    KITTI_CAM_TO_CAM,
+    KITTI_VELO_TO_CAM,
+    small_calibration,
+    write_raw_tree,
+    write_split,
+)
 
 DRIVE = "2011_09_26/2011_09_26_drive_0001_sync"
 

@@ -472,5 +472,6 @@ def test_multi_view_gradient_pulls_towards_the_true_motion_like_a_footprint_mask
         assert reference_pull * error > 0, (error, reference_pull)
         assert pull * error > 0, f"at error {error:+.4f} the gradient {pull:+.4g} points away from the true motion"
         assert abs(pull) >= 0.5 * abs(reference_pull), (
-            f"at error {error:+.4f} the pull {pull:+.4g} is under half the footprint-masked warp's {reference_pull:+.4g}"
+            f"at error {error:+.4f} the pull {pull:+.4g} is under half the footprint-masked warp's "
+            f"{reference_pull:+.4g}"
         )
