@@ -53,9 +53,13 @@ test: lint
 train: $(STAMP)
 	$(PY) -m superdepth.train experiment=quick $(ARGS)
 
+# The tables of results/ are replaced only by a run of the default setting (no ARGS) or with PUBLISH=--publish;
+# a smoke run (ARGS="trainer.max_steps=5 ...") writes its tables beside the runs, in runs/tables/ (make bench: runs/bench/).
+PUBLISH     ?= $(if $(strip $(ARGS)),,--publish)
+
 # Training / inference throughput per up-sampler, resolution, precision, memory format -> results/bench.{json,md}
 bench: $(STAMP)
-	$(PY) -m superdepth.bench $(ARGS)
+	$(PY) -m superdepth.bench $(PUBLISH) $(ARGS)
 
 # The table drivers (experiments/). Runs live in runs/tables/ and are reused (or resumed) when they exist.
 DATA        ?=
@@ -64,9 +68,6 @@ RESOLUTIONS ?=
 TRAINER     ?=
 STEREO_DATA ?=
 POSE_DATA   ?=
-# The tables of results/ are replaced only by a run of the default setting (no ARGS) or with PUBLISH=--publish;
-# a smoke run (ARGS="trainer.max_steps=5 ...") writes its tables beside the runs, in runs/tables/.
-PUBLISH     ?= $(if $(strip $(ARGS)),,--publish)
 TABLE_FLAGS  = $(if $(DATA),--data $(DATA)) $(if $(TRAINER),--trainer $(TRAINER)) $(PUBLISH)
 
 ablation-table: $(STAMP)

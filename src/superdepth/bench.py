@@ -7,7 +7,8 @@ Every setting runs in its own process, so peak memory is that setting's alone: o
 interpreter and libraries, about 0.4 GB). Times are medians over ``--steps`` after ``--warmup`` steps; on CUDA
 they are measured with CUDA events. A training step is DispNet forward + StereoLoss + backward + fused Adam
 on random images; inference is a no-grad forward of one batch, reported per image. Results go to
-``results/bench.json`` and a markdown table (``results/bench.md``). This is a benchmark, not a test.
+``runs/bench/bench.json`` and a markdown table (``bench.md``), or with ``--publish`` to ``results/`` (which
+``make bench`` without ``ARGS`` does). This is a benchmark, not a test.
 """
 
 from __future__ import annotations
@@ -150,7 +151,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=5)
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--device", default=None, help="cpu or cuda (default: cuda when available)")
-    parser.add_argument("--out", default="results")
+    parser.add_argument("--out", default=None, help="output folder (default: runs/bench, or results with --publish)")
+    parser.add_argument(
+        "--publish",
+        action="store_true",
+        help="write results/bench.{json,md}, replacing the published tables (make bench adds it when given no ARGS)",
+    )
     parser.add_argument("--one", help=argparse.SUPPRESS)  # internal: run one setting, print JSON
     args = parser.parse_args(argv)
 
@@ -193,7 +199,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"setting {setting} failed:\n{result.stderr[-2000:]}", file=sys.stderr)
             continue
         rows.append(json.loads(result.stdout.strip().splitlines()[-1]))
-    out = Path(args.out)
+    # A smoke run (a few steps, one setting) never replaces the published tables of results/.
+    out = Path(args.out if args.out is not None else ("results" if args.publish else "runs/bench"))
     out.mkdir(parents=True, exist_ok=True)
     machine = _machine(device)
     (out / "bench.json").write_text(json.dumps({"machine": machine, "rows": rows}, indent=2) + "\n")

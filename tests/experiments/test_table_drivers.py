@@ -243,6 +243,8 @@ def test_without_publish_the_tables_go_beside_the_runs_and_results_is_untouched(
         (["ablation-table", "ARGS=trainer.max_steps=5 resolution=128x64"], False),  # the documented smoke run
         (["resolution-sweep", "ARGS=trainer.max_steps=5"], False),
         (["odometry-table", "ARGS=trainer.max_steps=5", "PUBLISH=--publish"], True),
+        (["bench"], True),
+        (["bench", "ARGS=--steps 1 --resolutions 128x64"], False),
     ],
 )
 def test_the_makefile_publishes_the_default_tables_only(make_arguments, publishes):
@@ -250,7 +252,7 @@ def test_the_makefile_publishes_the_default_tables_only(make_arguments, publishe
     printed = subprocess.run(
         ["make", "-n", "-C", str(REPO_ROOT), *make_arguments], capture_output=True, text=True, check=True
     ).stdout
-    driver = [line for line in printed.splitlines() if "experiments/" in line]
+    driver = [line for line in printed.splitlines() if "experiments/" in line or "superdepth.bench" in line]
     assert len(driver) == 1 and ("--publish" in driver[0].split()) == publishes, printed
 
 
