@@ -105,7 +105,7 @@ def _eval_cfg(tree: Path, out: Path, *overrides: str):
 
 
 def test_ground_truth_poses_score_zero_through_the_cli(tree, tmp_path, monkeypatch, capsys):
-    from superdepth.evaluate import main
+    from superdepth.cli.evaluate import main
 
     # Hydra's main points the root logger at this test's captured stdout; give the later tests theirs back.
     root_logger = logging.getLogger()

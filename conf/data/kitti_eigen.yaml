@@ -1,4 +1,4 @@
-# KITTI raw with the Eigen splits (README, "Using KITTI"). The project ships no split files: put the
+# KITTI raw with the Eigen splits (docs/kitti.md). The project ships no split files: put the
 # standard ones into split_dir. root / split_dir default to $KITTI_RAW / $KITTI_SPLITS.
 _target_: superdepth.data.datamodule.KittiDataModule
 layout: raw

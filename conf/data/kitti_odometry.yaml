@@ -1,4 +1,4 @@
-# KITTI odometry (README, "Using KITTI") with the roles of the paper's Table 2: the evaluation data of the pose
+# KITTI odometry (docs/kitti.md) with the roles of the paper's Table 2: the evaluation data of the pose
 # stage. The paper trains both stages on data=kitti_eigen, whose Eigen train split contains the raw drives of
 # odometry sequences 01, 02, 06, 08, 09 and 10 (the Train rows of Table 2); 00, 03, 04, 05 and 07 are the
 # paper's Test rows. So `superdepth-eval task=odometry data=kitti_odometry` of a pose stage

@@ -1,5 +1,5 @@
 # Single-process CPU training. bf16 autocast is on because it is measured faster on CPU here
-# (README, "Benchmarks"); the warps keep their sampling grids in fp32 regardless.
+# (docs/benchmarks.md); the warps keep their sampling grids in fp32 regardless.
 _target_: lightning.pytorch.Trainer
 accelerator: cpu
 devices: 1

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import json
 import logging
-import sys
+import runpy
 from pathlib import Path
 from typing import Any
 
@@ -36,13 +36,14 @@ from omegaconf import DictConfig
 from rich.progress import track
 
 from superdepth.checkpoint import load_module, resolve_device
-from superdepth.config import CONF_DIR, evaluation_data_config, quiet_known_warnings
-from superdepth.errors import ConfigError, report_user_errors
-from superdepth.evaluate_odometry import evaluate_odometry
-from superdepth.output_folder import check_output_dir, create_output_dir, log_file
+from superdepth.config import evaluation_data_config
+from superdepth.errors import ConfigError
+from superdepth.output_folder import create_output_dir
 from superdepth.report import METRIC_KEYS
 
-__all__ = ["evaluate_depth", "main"]
+__all__ = [
+    "evaluate_depth",
+]
 
 log = logging.getLogger(__name__)
 LOG_FILE = "evaluate.log"
@@ -110,39 +111,7 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
     return result
 
 
-@hydra.main(config_path=str(CONF_DIR), config_name="eval", version_base="1.3")
-@report_user_errors("superdepth-eval")
-def _hydra_main(cfg: DictConfig) -> None:
-    quiet_known_warnings()
-    # Checked before anything runs; created by the evaluation once it writes its results, the log held until then.
-    with log_file(check_output_dir(cfg.output_dir) / LOG_FILE, wait_for_folder=True):
-        _run_task(cfg)
-
-
-def _run_task(cfg: DictConfig) -> None:
-    if cfg.task == "odometry":
-        result = evaluate_odometry(cfg)
-        for key, average in result["averages"].items():
-            if average["sequences"]:
-                values = " ".join(
-                    f"{k} {'-' if average[k] is None else format(average[k], '.4f')}" for k in ("t_rel", "r_rel", "ate")
-                )
-                print(f"{key}: {values}  (sequences {', '.join(average['sequences'])})")
-        print(f"written: {Path(cfg.output_dir) / 'odometry_metrics.json'}")
-        return
-    if cfg.task != "depth":
-        raise ConfigError(f"task={cfg.task}: unknown task; tasks: depth, odometry")
-    result = evaluate_depth(cfg)
-    metrics = result["metrics"]
-    print(" ".join(f"{k} {metrics[k]:.4f}" for k in METRIC_KEYS) + f"  ({int(metrics['num_images'])} images)")
-    print(f"written: {Path(cfg.output_dir) / 'depth_metrics.json'}")
-
-
-def main() -> None:
-    """Console script ``superdepth-eval``."""
-    _hydra_main()
-
-
 if __name__ == "__main__":
-    main()
-    sys.exit(0)
+    # `python -m superdepth.evaluate` stays the documented alias of the console script, whose command line lives in
+    # superdepth.cli.evaluate (run by name: that module imports this one).
+    runpy.run_module("superdepth.cli.evaluate", run_name="__main__", alter_sys=True)

@@ -17,22 +17,23 @@ from __future__ import annotations
 
 import json
 import logging
-import sys
+import runpy
 import warnings
 from pathlib import Path
 from typing import Any
 
-import hydra
 import torch
 from omegaconf import DictConfig
 from torch import nn
 
 from superdepth.checkpoint import load_module
-from superdepth.config import CONF_DIR, check_resolution, quiet_known_warnings
-from superdepth.errors import report_user_errors
-from superdepth.output_folder import check_output_dir, create_output_dir, log_file
+from superdepth.config import check_resolution
+from superdepth.output_folder import check_output_dir, create_output_dir
 
-__all__ = ["FinestDisparity", "export", "main"]
+__all__ = [
+    "FinestDisparity",
+    "export",
+]
 
 log = logging.getLogger(__name__)
 LOG_FILE = "export.log"
@@ -143,21 +144,7 @@ def _export_variants(
         log.info("exported %s variant", variant)
 
 
-@hydra.main(config_path=str(CONF_DIR), config_name="export", version_base="1.3")
-@report_user_errors("superdepth-export")
-def _hydra_main(cfg: DictConfig) -> None:
-    quiet_known_warnings()
-    with log_file(check_output_dir(cfg.output_dir) / LOG_FILE, wait_for_folder=True):
-        report = export(cfg)
-    for path, errors in report["files"].items():
-        print(f"{path}: max abs error {errors['max_abs']:.2e} (tolerance atol {report['atol']}, rtol {report['rtol']})")
-
-
-def main() -> None:
-    """Console script ``superdepth-export``."""
-    _hydra_main()
-
-
 if __name__ == "__main__":
-    main()
-    sys.exit(0)
+    # `python -m superdepth.export` stays the documented alias of the console script, whose command line lives in
+    # superdepth.cli.export (run by name: that module imports this one).
+    runpy.run_module("superdepth.cli.export", run_name="__main__", alter_sys=True)

@@ -41,7 +41,7 @@ import logging
 import math
 import os
 import re
-import sys
+import runpy
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from fractions import Fraction
@@ -49,7 +49,6 @@ from pathlib import Path
 from typing import Any
 
 import av
-import hydra
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -59,8 +58,7 @@ from rich.progress import Progress
 
 from superdepth import viz
 from superdepth.checkpoint import load_module, resolve_device
-from superdepth.config import CONF_DIR, quiet_known_warnings
-from superdepth.errors import ConfigError, DataError, SuperDepthError, report_user_errors
+from superdepth.errors import ConfigError, DataError, SuperDepthError
 from superdepth.output_folder import check_output_dir, create_output_dir, log_file
 
 __all__ = [
@@ -68,7 +66,6 @@ __all__ = [
     "VideoDecodeError",
     "VideoReader",
     "collect_inputs",
-    "main",
     "output_prefixes",
     "predict",
     "write_ply",
@@ -537,24 +534,7 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
     return {"written": written, "failed": failed}
 
 
-@hydra.main(config_path=str(CONF_DIR), config_name="predict", version_base="1.3")
-@report_user_errors("superdepth-predict")  # inside hydra.main: its SystemExit(2) passes through Hydra
-def _hydra_main(cfg: DictConfig) -> None:
-    quiet_known_warnings()
-    result = predict(cfg)
-    print(f"wrote {len(result['written'])} files into {cfg.output_dir}")
-    for path, reason in result["failed"].items():
-        print(f"skipped {path}: {reason}", file=sys.stderr)
-    if result["failed"]:
-        # Hydra drops a task's return value; SystemExit passes through it as the exit status.
-        sys.exit(1)
-
-
-def main() -> None:
-    """Console script ``superdepth-predict``; exit status 1 when an input could not be read, 2 (one line on
-    stderr, nothing created) for an invalid configuration, a missing or unusable checkpoint or input."""
-    _hydra_main()
-
-
 if __name__ == "__main__":
-    main()
+    # `python -m superdepth.predict` stays the documented alias of the console script, whose command line lives in
+    # superdepth.cli.predict (run by name: that module imports this one).
+    runpy.run_module("superdepth.cli.predict", run_name="__main__", alter_sys=True)

@@ -3,7 +3,7 @@
 Stages (``stage``):
 
 - ``"stereo"``: the depth net alone, trained with ``StereoLoss`` (Eq. 3) on left/right pairs; the left image
-  is the target view, the right image the source (README, Geometry and losses; a flip-with-swap in the data
+  is the target view, the right image the source (docs/conventions.md; a flip-with-swap in the data
   pipeline makes the flipped right image the target).
 - ``"pose"``: the stereo loss jointly with ``MultiViewLoss`` (Eq. 8) over temporal context frames (the paper's
   joint optimisation, which keeps the depth net from drifting). Depth for the view synthesis comes from the

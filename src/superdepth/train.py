@@ -23,8 +23,8 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import runpy
 import signal
-import sys
 import time
 import warnings
 from pathlib import Path
@@ -48,12 +48,12 @@ from superdepth.checkpoint import (
     saved_config,
 )
 from superdepth.checkpoint_io import AtomicCheckpointIO, choose_resume_checkpoint, remove_stale_partials
-from superdepth.config import CONF_DIR, check_train_config, config_summary, quiet_known_warnings
-from superdepth.errors import ConfigError, report_user_errors
+from superdepth.config import check_train_config, config_summary, quiet_known_warnings
+from superdepth.errors import ConfigError
 from superdepth.report import constant_depth_baseline, print_run_summary
 from superdepth.run_folder import check_fresh_run_folder, hold_run_folder, is_global_rank_zero, requeued_resume
 
-__all__ = ["main", "run"]
+__all__ = ["run"]
 
 log = logging.getLogger(__name__)
 
@@ -236,19 +236,7 @@ def _checked_checkpoint_file(key: str, value: Any) -> str:
     return str(path)
 
 
-@hydra.main(config_path=str(CONF_DIR), config_name="train", version_base="1.3")
-@report_user_errors("superdepth-train")
-def _hydra_main(cfg: DictConfig) -> float | None:
-    result = run(cfg)
-    # The return value is what Hydra's sweepers optimise: lower abs_rel is better.
-    return result["test"].get("abs_rel")
-
-
-def main() -> None:
-    """Console script ``superdepth-train``."""
-    _hydra_main()
-
-
 if __name__ == "__main__":
-    main()
-    sys.exit(0)
+    # `python -m superdepth.train` stays the documented alias of the console script, whose command line lives in
+    # superdepth.cli.train (run by name: that module imports this one).
+    runpy.run_module("superdepth.cli.train", run_name="__main__", alter_sys=True)

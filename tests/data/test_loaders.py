@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import torch
 
+from superdepth.cli.export_gt import main
 from superdepth.data.datamodule import KittiDataModule, collate_samples
-from superdepth.data.kitti.export_gt import export_gt_depths, main, read_gt_npz
+from superdepth.data.kitti.export_gt import export_gt_depths, read_gt_npz
 from superdepth.data.kitti.odometry import KittiOdometryDataset, OdometrySequence
 from superdepth.data.kitti.raw import KittiRawDataset, RawLayout, oxts_to_pose
 

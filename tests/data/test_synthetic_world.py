@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from superdepth.cli.synth import main as synth_main
 from superdepth.data.synthetic import WorldError, ensure_world
-from superdepth.data.synthetic.cli import main as synth_main
 
 TINY = dict(drives=3, frames=4, width=160, height=48, seed=0, progress=False)
 ODOMETRY_TINY = {**TINY, "frames": 2, "odometry": True, "odometry_frames": 5, "odometry_drives": 2}
@@ -546,7 +546,7 @@ def test_fewer_than_two_long_drives_are_refused(tmp_path, capsys):
 
 
 def test_cli_odometry_drives_flag(tmp_path):
-    from superdepth.data.synthetic.cli import build_parser
+    from superdepth.cli.synth import build_parser
 
     assert build_parser().parse_args(["--out", "x"]).odometry_drives == 4
     assert (

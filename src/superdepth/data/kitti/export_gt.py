@@ -8,9 +8,8 @@ image at a time; ``--format monodepth2`` writes that layout instead for use with
 
 from __future__ import annotations
 
-import argparse
+import runpy
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +18,7 @@ from superdepth.data.kitti.gt_npz import KEY_FORMAT, count_gt_npz, read_gt_npz, 
 from superdepth.data.kitti.raw import RawLayout
 from superdepth.data.kitti.splits import check_files_exist, check_inside_root, read_split_file
 
-__all__ = ["count_gt_npz", "export_gt_depths", "main", "read_gt_npz", "read_gt_npz_item"]
+__all__ = ["count_gt_npz", "export_gt_depths", "read_gt_npz", "read_gt_npz_item"]
 
 
 def export_gt_depths(
@@ -59,7 +58,7 @@ def export_gt_depths(
         entries,
         lambda e: layout.calibration_files(e.folder) + layout.gt_files(e.folder, e.camera, e.frame, source),
         lambda e: layout.folder_path(e.folder),
-        hint="See the README section 'Using KITTI'.",
+        hint="See 'Using KITTI' (docs/kitti.md).",
     )
     depths = []
     for i, entry in enumerate(entries):
@@ -79,40 +78,7 @@ def export_gt_depths(
     return output
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: ``superdepth-export-gt --root KITTI_RAW --split test_files.txt [--output gt_depths.npz]``."""
-    parser = argparse.ArgumentParser(
-        prog="superdepth-export-gt", description="Export a KITTI split's ground-truth depth maps to one .npz."
-    )
-    parser.add_argument("--root", required=True, help="KITTI raw root (holds the <date> folders)")
-    parser.add_argument("--split", required=True, help="split file, '<date>/<drive>_sync <frame> <l|r>' per line")
-    parser.add_argument("--output", help="output .npz (default: gt_depths.npz next to the split file)")
-    parser.add_argument("--source", choices=("velodyne", "dense_png"), default="velodyne")
-    parser.add_argument(
-        "--camera-z", action="store_true", help="velodyne: camera z as depth instead of the standard velodyne x"
-    )
-    parser.add_argument("--dense-gt-root", help="KITTI depth-benchmark root (for --source dense_png)")
-    parser.add_argument("--format", choices=("superdepth", "monodepth2"), default="superdepth", dest="output_format")
-    parser.add_argument("--quiet", action="store_true")
-    args = parser.parse_args(argv)
-    output = Path(args.output) if args.output else Path(args.split).parent / "gt_depths.npz"
-    try:
-        written = export_gt_depths(
-            args.root,
-            args.split,
-            output,
-            source=args.source,
-            vel_depth=not args.camera_z,
-            dense_gt_root=args.dense_gt_root,
-            output_format=args.output_format,
-            progress=not args.quiet,
-        )
-    except (FileNotFoundError, ValueError, OSError) as error:
-        print(f"superdepth-export-gt: {error}", file=sys.stderr)
-        return 1
-    print(written)
-    return 0
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    # `python -m superdepth.data.kitti.export_gt` stays an alias of superdepth-export-gt (superdepth.cli.export_gt,
+    # run by name: that module imports this one).
+    runpy.run_module("superdepth.cli.export_gt", run_name="__main__", alter_sys=True)

@@ -33,7 +33,7 @@ log = logging.getLogger(__name__)
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg")
 EDGE_POLICIES = ("drop", "clamp")
 FLIP_MODES = ("swap", "mirror")
-README_HINT = "See the README section 'Using KITTI' for the expected layout."
+README_HINT = "See 'Using KITTI' (docs/kitti.md) for the expected layout."
 SIXTEEN_BIT_MODES = ("I;16", "I;16L", "I;16B", "I;16N")  # PIL's modes of a 16-bit grayscale PNG
 EXIF_ORIENTATION = 0x0112  # the EXIF tag
 

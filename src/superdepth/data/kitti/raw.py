@@ -32,7 +32,7 @@ EARTH_RADIUS = 6378137.0  # metres, WGS84, as in the KITTI devkit
 
 
 def require_root(root: str | Path, what: str) -> Path:
-    """``root`` as a Path, or a ``FileNotFoundError`` naming it and pointing to the README."""
+    """``root`` as a Path, or a ``FileNotFoundError`` naming it and pointing to docs/kitti.md."""
     root = Path(root).expanduser()
     if not root.is_dir():
         raise FileNotFoundError(f"{what} root not found: {root}. {README_HINT}")

@@ -194,7 +194,7 @@ def check_files_exist(
         required_files: the files one entry needs (images, context frames, ground truth).
         folder_of: the entry's drive / sequence folder; when the folder itself is missing it is reported once,
             with the lines that reference it, instead of file by file.
-        hint: appended to the message (e.g. where the README explains the layout).
+        hint: appended to the message (e.g. where the docs explain the layout).
         exists: file test; loaders pass a lookup in cached directory listings, which is much cheaper than one
             ``stat`` per file on a 22,600-line split.
     """

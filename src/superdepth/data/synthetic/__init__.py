@@ -1,5 +1,5 @@
 """A procedural driving world rendered into the KITTI raw and odometry layouts, with exact dense
-depth, lidar scans and poses: the default dataset of superdepth (see the README's section).
+depth, lidar scans and poses: the default dataset of superdepth (see docs/synthetic_world.md).
 
 `ensure_world(root, ...)` renders it (or reuses / completes it); `superdepth-synth` is its CLI.
 """

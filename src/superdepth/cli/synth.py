@@ -1,4 +1,4 @@
-"""superdepth-synth: render the synthetic KITTI-format world into a folder."""
+"""superdepth-synth: render the synthetic KITTI-format world into a folder (``superdepth.data.synthetic``)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import argparse
 import sys
 import time
 
-from .world import (
+from superdepth.data.synthetic.world import (
     DEFAULT_DRIVES,
     DEFAULT_FRAMES,
     DEFAULT_HEIGHT,

@@ -1,0 +1,52 @@
+"""The console scripts: every one answers --help, and the package imports without running any command."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from helpers import REPO_ROOT
+
+
+def _console_scripts() -> dict[str, str]:
+    """``[project.scripts]`` of pyproject.toml (read by hand: tomllib is Python 3.11+, the project runs on 3.10)."""
+    text = (REPO_ROOT / "pyproject.toml").read_text()
+    section = text.split("[project.scripts]", 1)[1].split("\n[", 1)[0]
+    return dict(re.findall(r'^([\w-]+)\s*=\s*"([\w.:]+)"', section, flags=re.M))
+
+
+SCRIPTS = _console_scripts()
+
+
+def test_the_scripts_section_was_read():
+    assert {"superdepth-train", "superdepth-eval", "superdepth-tables"} <= set(SCRIPTS)
+
+
+def test_the_package_and_its_cli_import_without_side_effects():
+    result = subprocess.run([sys.executable, "-c", "import superdepth, superdepth.cli"], capture_output=True, text=True)
+    assert result.returncode == 0 and result.stdout == "", result.stderr
+
+
+@pytest.mark.parametrize("script", sorted(SCRIPTS))
+def test_every_console_script_answers_help(script):
+    # The installed script where the venv has it (make install), else its module: the same main.
+    path = Path(sys.executable).parent / script
+    module = SCRIPTS[script].split(":")[0]
+    command = [str(path)] if path.is_file() else [sys.executable, "-m", module]
+    if script == "superdepth-tables":
+        command.append("ablation")
+    result = subprocess.run([*command, "--help"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "usage" in result.stdout.lower() or "== config ==" in result.stdout or "Powered by Hydra" in result.stdout
+
+
+def test_the_tables_command_names_its_drivers_and_refuses_an_unknown_one():
+    from superdepth.cli.tables import main
+
+    assert main(["--help"]) == 0
+    assert main(["nonesuch"]) == 2
+    assert main([]) == 2
