@@ -6,16 +6,15 @@
 # The odometry layout's own split (SfMLearner's: train 00-08, test 09-10) is data=kitti_odometry_sfmlearner;
 # the two differ in which sequences are test sequences, so never compare their averages.
 # root holds sequences/ and poses/ (the archives' dataset/ folder); defaults to $KITTI_ODOMETRY.
-_target_: superdepth.data.datamodule.KittiDataModule
+defaults:
+  - default
+  - _self_
+
 layout: odometry
-world: null
-world_root: null
 root: ${oc.env:KITTI_ODOMETRY,data/kitti_odometry}
-split_dir: null
 train_split: null
 val_split: null
 test_split: null
-predict_split: null
 train_sequences: ["01", "02", "06", "08", "09", "10"]
 # Only for training the pose stage on this config directly (not the paper's protocol, which trains on
 # kitti_eigen and validates on its Eigen val split): every sequence with ground truth has a role, so validation
@@ -25,32 +24,8 @@ train_sequences: ["01", "02", "06", "08", "09", "10"]
 # give data.val_sequences=[10] (a train sequence) then.
 val_sequences: ["11"]
 test_sequences: ["00", "03", "04", "05", "07"]
-# Training resolution: the composed config's resolution group; the number is the fallback without one.
-height: ${oc.select:resolution.height,384}
-width: ${oc.select:resolution.width,1024}
-batch_size: 8
-eval_batch_size: null
-num_workers: 8
-pin_memory: true
-persistent_workers: true
 # The pose stage: the target with its previous and next frame; test snippets are (t, t+1) pairs.
 context_offsets: [-1, 1]
 test_context_offsets: [1]
-context_stereo: false
-edge_policy: drop
+# The odometry layout has no depth ground truth.
 gt: null
-augment:
-  flip_probability: 0.5
-  # swap: mirror and swap the stereo pair (the stereo loss's flip); mirror: mirror only, for the pose stage with
-  # model.freeze_depth=true (no stereo loss; two images fewer to decode per triplet).
-  flip_mode: swap
-  colour:
-    probability: 0.5
-    gamma: [0.8, 1.2]
-    brightness: [0.5, 2.0]
-    colour: [0.8, 1.2]
-seed: 0
-validate: true
-# Decoded, resized training / validation views kept per loading process, MiB (each loader worker its own;
-# persistent workers keep them across epochs); 0: decode every image each time. Samples are identical either way.
-view_cache_mb: 0

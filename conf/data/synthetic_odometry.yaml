@@ -11,63 +11,20 @@
 # pose net trains on 10-12 and validates on drive 07. The 37 m depth drives are left out on purpose: they are
 # shorter than the shortest segment, so they would have no t_rel / r_rel.
 # Rendering (measured, docs/odometry.md): the long drives dominate, about 0.13 s per frame with 2 processes.
-_target_: superdepth.data.datamodule.KittiDataModule
+defaults:
+  - synthetic_eigen
+  - _self_
+
 layout: odometry
-world:
-  drives: 10
-  frames: 40
-  width: 640
-  height: 192
-  seed: 0
-  progress: true
-  # Render processes; the output is byte-identical for any count.
-  workers: 2
-  odometry: true
-  # Long drives: all but the last join the raw train split (odometry sequences 10-12), the last (13) is held out.
-  odometry_drives: 4
-  odometry_frames: 1550
-# odometry_frames is not part of the world's own folder name pattern (data=synthetic), and ensure_world refuses
-# a folder rendered with another value, so it is in the name here: different lengths never collide.
-world_root: ${oc.env:SUPERDEPTH_CACHE,${oc.env:HOME,.}/.cache/superdepth}/synthetic_v1/${.world.width}x${.world.height}_${.world.drives}x${.world.frames}_seed${.world.seed}_odometry-${.world.odometry}-${.world.odometry_drives}x${.world.odometry_frames}
+# The same world folder as data=synthetic_eigen (inherited: world and world_root), read in the odometry layout.
 root: ${.world_root}/odometry
 split_dir: null
 train_split: null
 val_split: null
 test_split: null
-predict_split: null
 train_sequences: ["10", "11", "12"]
-# The odometry layout has no depth ground truth, so validation scores the self-supervised loss (val/loss) and
-# picks the best checkpoint by it; drive 07 is the depth world's val drive, seen by neither stage's training.
 val_sequences: ["07"]
 test_sequences: ["13"]
-# Training resolution: the composed config's resolution group; the number is the fallback without one.
-height: ${oc.select:resolution.height,192}
-width: ${oc.select:resolution.width,640}
-batch_size: 8
-eval_batch_size: null
-num_workers: 4
-pin_memory: true
-persistent_workers: true
-# The pose stage: the target with its previous and next frame; test snippets are (t, t+1) pairs
-# (task=odometry itself feeds the pose net the snippets it was trained on, the checkpoint's context_offsets).
 context_offsets: [-1, 1]
 test_context_offsets: [1]
-context_stereo: false
-edge_policy: drop
-# The odometry layout has no depth ground truth (KittiOdometryDataset refuses gt).
 gt: null
-augment:
-  flip_probability: 0.5
-  # swap: mirror and swap the stereo pair (the stereo loss's flip); mirror: mirror only, for the pose stage with
-  # model.freeze_depth=true (no stereo loss; two images fewer to decode per triplet).
-  flip_mode: swap
-  colour:
-    probability: 0.5
-    gamma: [0.8, 1.2]
-    brightness: [0.5, 2.0]
-    colour: [0.8, 1.2]
-seed: 0
-validate: true
-# Decoded, resized training / validation views kept per loading process, MiB (each loader worker its own;
-# persistent workers keep them across epochs); 0: decode every image each time. Samples are identical either way.
-view_cache_mb: 0

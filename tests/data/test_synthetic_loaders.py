@@ -13,9 +13,11 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
+from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
+from superdepth.config import CONF_DIR
 from superdepth.data.datamodule import KittiDataModule
 from superdepth.data.kitti.calib import read_odometry_calibration, read_raw_calibration
 from superdepth.data.kitti.odometry import KittiOdometryDataset
@@ -24,11 +26,8 @@ from superdepth.data.kitti.splits import read_split_file
 from superdepth.data.synthetic import ensure_world
 from superdepth.geometry.warp import stereo_warp, view_warp
 
-from helpers import REPO_ROOT
-
 TINY = dict(drives=3, frames=5, width=160, height=48, seed=0, progress=False, odometry=True, odometry_frames=6)
 H, W = 40, 128  # a different aspect ratio than the world's 160 x 48, so x and y scale differently
-CONF = REPO_ROOT / "conf" / "data"
 
 
 @pytest.fixture(scope="module")
@@ -221,8 +220,9 @@ def test_velodyne_camera_z_agrees_with_dense_depth(world, info):
 
 
 def _compose(name: str, overrides: dict) -> KittiDataModule:
-    """Instantiate conf/data/<name>.yaml as Hydra would, with overrides."""
-    config = OmegaConf.load(CONF / f"{name}.yaml")
+    """Instantiate the data group ``name`` as Hydra composes it (with the data configs it inherits), with overrides."""
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        config = compose("train", overrides=[f"data={name}"]).data
     for key, value in overrides.items():
         OmegaConf.update(config, key, value, force_add=True)
     return instantiate(config, _convert_="all")

@@ -119,10 +119,16 @@ def world_overrides(overrides: Sequence[str]) -> list[str]:
 
 
 def _has_world(data: str) -> bool:
-    """Whether ``conf/data/<data>.yaml`` is the synthetic world (its ``world`` is set); ``False`` if no such file
-    (composing it then names the missing group)."""
+    """Whether ``conf/data/<data>.yaml`` is the synthetic world: its ``world`` is set, there or in a data config it
+    inherits (its ``defaults`` list); ``False`` if no such file (composing it then names the missing group)."""
     path = CONF_DIR / "data" / f"{data}.yaml"
-    return path.is_file() and OmegaConf.load(path).get("world") is not None
+    if not path.is_file():
+        return False
+    cfg = OmegaConf.load(path)
+    if "world" in cfg:
+        return cfg.world is not None
+    parents = [str(d) for d in cfg.get("defaults") or [] if isinstance(d, str) and str(d) != "_self_"]
+    return any(_has_world(parent) for parent in parents)
 
 
 def _flat_overrides(prefix: str, values: Mapping[str, Any]) -> list[str]:
