@@ -11,7 +11,8 @@ import pytest
 import torch
 from PIL import Image
 
-from superdepth.predict import VideoDecodeError, VideoReader, predict
+from superdepth.io.video import VideoDecodeError, VideoReader
+from superdepth.predict import predict
 
 from helpers.runs import train_one_step, write_tampered_checkpoint
 
