@@ -1,8 +1,8 @@
-"""The paper's Table 1 ablation: ``make ablation-table`` (see superdepth.experiments.ablation)."""
+"""The paper's Table 1 ablation: ``make ablation-table`` (see superdepth.tables.ablation)."""
 
 import sys
 
-from superdepth.experiments.ablation import main
+from superdepth.tables.ablation import main
 
 if __name__ == "__main__":
     sys.exit(main())

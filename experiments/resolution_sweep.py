@@ -1,9 +1,9 @@
 """The paper's Fig. 3, metrics against input resolution: ``make resolution-sweep``
-(see superdepth.experiments.resolution_sweep)."""
+(see superdepth.tables.resolution_sweep)."""
 
 import sys
 
-from superdepth.experiments.resolution_sweep import main
+from superdepth.tables.resolution_sweep import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -10,7 +10,7 @@ console script              module                         library
 ``superdepth-bench``        :mod:`superdepth.cli.bench`    :mod:`superdepth.bench`
 ``superdepth-synth``        :mod:`superdepth.cli.synth`    :func:`superdepth.data.synthetic.ensure_world`
 ``superdepth-export-gt``    :mod:`superdepth.cli.export_gt` :func:`superdepth.data.kitti.export_gt.export_gt_depths`
-``superdepth-tables``       :mod:`superdepth.cli.tables`   :mod:`superdepth.experiments` (the table drivers)
+``superdepth-tables``       :mod:`superdepth.cli.tables`   :mod:`superdepth.tables` (the table drivers)
 ==========================  =============================  ==========================================
 
 Hydra where configs exist (train, eval, predict, export: ``conf/*.yaml``), argparse for the others.

@@ -2,7 +2,7 @@
 
 ``ablation`` is Table 1 (``make ablation-table``), ``sweep`` Fig. 3 (``make resolution-sweep``), ``odometry``
 Table 2 (``make odometry-table``), ``probe`` the pose probe. Each driver's flags: ``superdepth-tables NAME --help``.
-The drivers live in :mod:`superdepth.experiments`; ``experiments/*.py`` are the same commands as scripts.
+The drivers live in :mod:`superdepth.tables`; ``experiments/*.py`` are the same commands as scripts.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Sequence
 
-from superdepth.experiments import ablation, odometry_table, pose_probe, resolution_sweep
+from superdepth.tables import ablation, odometry_table, pose_probe, resolution_sweep
 
 __all__ = ["DRIVERS", "main"]
 

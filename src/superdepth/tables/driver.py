@@ -14,7 +14,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from superdepth.config import CONF_DIR
-from superdepth.experiments.runs import RunFailedError
+from superdepth.tables.runs import RunFailedError
 
 __all__ = [
     "add_common_arguments",

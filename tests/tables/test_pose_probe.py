@@ -12,7 +12,7 @@ import torch
 
 from superdepth.data.kitti.velodyne import read_depth_png
 from superdepth.data.synthetic import ensure_world
-from superdepth.experiments import pose_probe
+from superdepth.tables import pose_probe
 
 # The world's own size is 160x48; training at half of it makes the ground-truth depth a 2x2 min-pool.
 WIDTH, HEIGHT = 80, 24

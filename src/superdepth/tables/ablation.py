@@ -18,9 +18,9 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from superdepth.experiments.cli import group_overrides, merge_overrides, output_paths, run_driver, schedule_overrides
-from superdepth.experiments.runs import evaluate_run, portable_path, run_dir_for, run_record, train_or_reuse
-from superdepth.experiments.tables import DEPTH_COLUMNS, Column, latex_table, markdown_table
+from superdepth.tables.driver import group_overrides, merge_overrides, output_paths, run_driver, schedule_overrides
+from superdepth.tables.formatting import DEPTH_COLUMNS, Column, latex_table, markdown_table
+from superdepth.tables.runs import evaluate_run, portable_path, run_dir_for, run_record, train_or_reuse
 
 __all__ = ["ABLATION_COLUMNS", "ablation_runs", "main", "write_ablation_table"]
 

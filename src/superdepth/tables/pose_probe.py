@@ -53,13 +53,13 @@ from superdepth.data.datamodule import collate_samples
 from superdepth.data.kitti.raw import KittiRawDataset
 from superdepth.data.transforms import ColourAugmentation, mirror_sample
 from superdepth.evaluate_odometry import mean_motion
-from superdepth.experiments.cli import configure_logging
 from superdepth.geometry.camera import disparity_to_depth
 from superdepth.geometry.pose import chain_relative_poses, invert_pose, matrix_to_log_quaternion
 from superdepth.losses.objectives import MultiViewLoss
 from superdepth.metrics.odometry import KITTI_SEGMENT_LENGTHS, kitti_odometry_errors
 from superdepth.networks.posenet import PoseNet
 from superdepth.system import NonFiniteLossError
+from superdepth.tables.driver import configure_logging
 
 __all__ = [
     "SKY_DEPTH_M",

@@ -40,7 +40,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from superdepth.config import CONF_DIR
 from superdepth.evaluate_odometry import constant_velocity_note
-from superdepth.experiments.cli import (
+from superdepth.tables.driver import (
     group_overrides,
     merge_overrides,
     output_paths,
@@ -48,7 +48,8 @@ from superdepth.experiments.cli import (
     run_driver,
     schedule_overrides,
 )
-from superdepth.experiments.runs import (
+from superdepth.tables.formatting import Column, latex_table, markdown_table
+from superdepth.tables.runs import (
     evaluate_run,
     evaluation_dir,
     evaluation_overrides,
@@ -57,7 +58,6 @@ from superdepth.experiments.runs import (
     train_command,
     train_or_reuse,
 )
-from superdepth.experiments.tables import Column, latex_table, markdown_table
 
 __all__ = [
     "ODOMETRY_COLUMNS",

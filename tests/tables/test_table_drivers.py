@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from superdepth.experiments import ablation, odometry_table, resolution_sweep
-from superdepth.experiments.cli import merge_overrides, override_key, schedule_overrides
-from superdepth.experiments.runs import RunFailedError, portable_path, run_dir_for, run_key, train_or_reuse
-from superdepth.experiments.tables import Column, best_rows, latex_table, markdown_table
+from superdepth.tables import ablation, odometry_table, resolution_sweep
+from superdepth.tables.driver import merge_overrides, override_key, schedule_overrides
+from superdepth.tables.formatting import Column, best_rows, latex_table, markdown_table
+from superdepth.tables.runs import RunFailedError, portable_path, run_dir_for, run_key, train_or_reuse
 
 from helpers import REPO_ROOT
 from helpers.runs import tiny_world_overrides
