@@ -56,6 +56,7 @@ from superdepth.data.kitti.raw import KittiRawDataset, require_root
 from superdepth.data.sampling import EpochSampler
 from superdepth.data.synthetic import ensure_world
 from superdepth.data.transforms import ColourAugmentation
+from superdepth.data.view_cache import ViewCache
 
 __all__ = ["KittiDataModule", "collate_samples", "seed_worker"]
 
@@ -219,9 +220,7 @@ class KittiDataModule(LightningDataModule):
         self.world_root = Path(world_root).expanduser() if world_root is not None else None
         self.seed = int(seed)
         self.validate = bool(validate)
-        if isinstance(view_cache_mb, bool) or not isinstance(view_cache_mb, (int, float)) or not view_cache_mb >= 0:
-            raise ValueError(f"data.view_cache_mb must be a number of MiB >= 0, got {view_cache_mb!r}")
-        self.view_cache_mb = float(view_cache_mb)
+        self.view_cache_mb = ViewCache(view_cache_mb, key="data.view_cache_mb").budget_mb  # checked there
         if self.view_cache_mb > 0 and self.num_workers > 0 and not self.persistent_workers:
             log.warning(
                 "data.view_cache_mb=%g with data.persistent_workers=false: every epoch starts new loader workers "

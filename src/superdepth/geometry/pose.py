@@ -36,10 +36,6 @@ __all__ = [
 ]
 
 
-def _check_last_dim(value: object, name: str, size: int) -> torch.Tensor:
-    return check_shape(value, name, ("...", size))
-
-
 def _as_homogeneous(pose: object, name: str) -> torch.Tensor:
     """Validate a ``(..., 4, 4)`` or ``(..., 3, 4)`` pose and return it as ``(..., 4, 4)``."""
     pose = check_tensor(pose, name)
@@ -62,7 +58,7 @@ def log_quaternion_to_quaternion(log_quat: torch.Tensor) -> torch.Tensor:
         ``(..., 4)`` unit quaternion ``(w, x, y, z)``; ``w < 0`` when ``|v| > pi/2`` (the map is not folded).
         Gradients are finite at ``v = 0``.
     """
-    log_quat = _check_last_dim(log_quat, "log_quat", 3)
+    log_quat = check_shape(log_quat, "log_quat", ("...", 3))
     return conversions.quaternion_log_to_exp(log_quat)
 
 
@@ -76,7 +72,7 @@ def quaternion_to_log_quaternion(quaternion: torch.Tensor) -> torch.Tensor:
     Returns:
         ``(..., 3)`` log-quaternion ``v`` (half the axis-angle vector), radians.
     """
-    quaternion = _check_last_dim(quaternion, "quaternion", 4)
+    quaternion = check_shape(quaternion, "quaternion", ("...", 4))
     unit = conversions.normalize_quaternion(quaternion)
     # Fold the double cover; at w == 0 (a half turn) either sign is the same rotation, keep the input's.
     hemisphere = torch.where(unit[..., :1] < 0, -torch.ones_like(unit[..., :1]), torch.ones_like(unit[..., :1]))
@@ -120,8 +116,8 @@ def pose_vec_to_matrix(translation: torch.Tensor, log_quat: torch.Tensor) -> tor
     Returns:
         ``(..., 4, 4)`` homogeneous transform, e.g. ``(B, N, 3)`` inputs give ``(B, N, 4, 4)``.
     """
-    translation = _check_last_dim(translation, "translation", 3)
-    log_quat = _check_last_dim(log_quat, "log_quat", 3)
+    translation = check_shape(translation, "translation", ("...", 3))
+    log_quat = check_shape(log_quat, "log_quat", ("...", 3))
     if translation.shape != log_quat.shape:
         raise ValueError(
             f"translation and log_quat must have the same shape (..., 3), got translation "

@@ -24,15 +24,6 @@ def _check_weight(value: float, name: str) -> float:
     return check_number(value, name, minimum=0.0, expected="a non-negative float")
 
 
-def _check_tensor(value: Tensor, name: str, expected: str, dims: int) -> None:
-    """``value`` has ``dims`` dimensions; ``expected`` (e.g. ``"(B, 1, h, w)"``) names them in the message (the
-    sizes are checked by the caller, with a message of its own)."""
-    names = tuple(expected.strip("()").split(", "))
-    if len(names) != dims:
-        raise ValueError(f"expected {expected} names {len(names)} dimensions, not {dims}")
-    check_shape(value, name, names)
-
-
 def _check_stereo_pair(target: Tensor, source: Tensor) -> None:
     check_image(target, "target")
     check_image(source, "source")
@@ -41,7 +32,7 @@ def _check_stereo_pair(target: Tensor, source: Tensor) -> None:
 
 def _check_level_disparity(disparity: Tensor, image: Tensor, name: str) -> None:
     """A disparity level must be (B, 1, h, w) with 2 <= h <= H and 2 <= w <= W of the (B, C, H, W) image."""
-    _check_tensor(disparity, name, "(B, 1, h, w)", 4)
+    check_shape(disparity, name, ("B", "1", "h", "w"))  # dimensions only: the sizes are checked below
     batch, height, width = image.shape[0], image.shape[-2], image.shape[-1]
     h, w = disparity.shape[-2:]
     if disparity.shape[0] != batch or disparity.shape[1] != 1:
@@ -157,7 +148,7 @@ class StereoLoss(nn.Module):
         Returns:
             (B, C, H, W) when ``full_resolution`` is set, otherwise (B, C, h, w).
         """
-        _check_tensor(source, "source", "(B, C, H, W)", 4)
+        check_image(source, "source")
         _check_level_disparity(disparity, source, "disparity")
         disparity, source = self._aligned(disparity, source)
         return stereo_warp(source, disparity, direction=self.direction)
@@ -263,7 +254,7 @@ class MultiViewLoss(nn.Module):
             ``(warped, valid)``: (B, N, C, H, W) reconstructions of the target and (B, N, 1, H, W) float masks,
             1 where the whole bilinear footprint of the sample lies inside the context image.
         """
-        _check_tensor(contexts, "contexts", "(B, N, C, H, W)", 5)
+        check_shape(contexts, "contexts", ("B", "N", "C", "H", "W"))
         batch, num_contexts, channels, height, width = contexts.shape
         self._check_geometry(depth, T_target_to_context, K, batch, num_contexts, height, width)
         # Fold the contexts into the batch: one warp call for all of them.
@@ -283,7 +274,8 @@ class MultiViewLoss(nn.Module):
     def _check_geometry(
         depth: Tensor, T_target_to_context: Tensor, K: Tensor, batch: int, num_contexts: int, height: int, width: int
     ) -> None:
-        _check_tensor(depth, "depth", f"({batch}, 1, {height}, {width})", 4)
+        # Dimensions only (string entries match any size): the sizes are checked below, with messages of their own.
+        check_shape(depth, "depth", (f"{batch}", "1", f"{height}", f"{width}"))
         if depth.shape[0] != batch or depth.shape[1] != 1:
             raise ValueError(f"depth must have shape ({batch}, 1, {height}, {width}), got {tuple(depth.shape)}")
         if tuple(depth.shape[-2:]) != (height, width):
@@ -291,7 +283,7 @@ class MultiViewLoss(nn.Module):
                 f"depth must be at the images' resolution {height}x{width}, got {tuple(depth.shape)}; upsample "
                 "the disparity to the image size before converting it to depth"
             )
-        _check_tensor(T_target_to_context, "T_target_to_context", f"({batch}, {num_contexts}, 4, 4)", 4)
+        check_shape(T_target_to_context, "T_target_to_context", (f"{batch}", f"{num_contexts}", "4", "4"))
         if tuple(T_target_to_context.shape[:2]) != (batch, num_contexts) or tuple(
             T_target_to_context.shape[2:]
         ) not in ((4, 4), (3, 4)):
@@ -299,7 +291,7 @@ class MultiViewLoss(nn.Module):
                 f"T_target_to_context must have shape ({batch}, {num_contexts}, 4, 4) or "
                 f"({batch}, {num_contexts}, 3, 4), got {tuple(T_target_to_context.shape)}"
             )
-        _check_tensor(K, "K", f"({batch}, 3, 3)", 3)
+        check_shape(K, "K", (f"{batch}", "3", "3"))
         if tuple(K.shape) != (batch, 3, 3):
             raise ValueError(f"K must have shape ({batch}, 3, 3), got {tuple(K.shape)}")
 
@@ -324,8 +316,8 @@ class MultiViewLoss(nn.Module):
             n's error averaged over its valid pixels) and ``"valid_fraction"`` (share of pixels the loss
             counts). An empty mask contributes 0 rather than NaN.
         """
-        _check_tensor(target, "target", "(B, C, H, W)", 4)
-        _check_tensor(contexts, "contexts", "(B, N, C, H, W)", 5)
+        check_image(target, "target")
+        check_shape(contexts, "contexts", ("B", "N", "C", "H", "W"))
         if contexts.shape[0] != target.shape[0] or contexts.shape[2:] != target.shape[1:]:
             raise ValueError(
                 f"contexts must have shape ({target.shape[0]}, N, {target.shape[1]}, {target.shape[2]}, "

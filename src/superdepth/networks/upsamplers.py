@@ -35,10 +35,6 @@ from superdepth.checks import check_int
 UpsamplerFactory = Callable[[int, int, int], "Upsampler"]
 
 
-def _check_positive_int(name: str, value: object, minimum: int = 1) -> int:
-    return check_int(value, name, minimum=minimum)
-
-
 class Upsampler(nn.Module, abc.ABC):
     """Base class: ``(B, in_channels, h, w) -> (B, out_channels, h * s, w * s)``.
 
@@ -48,9 +44,9 @@ class Upsampler(nn.Module, abc.ABC):
 
     def __init__(self, in_channels: int, out_channels: int, scale_factor: int) -> None:
         super().__init__()
-        self.in_channels = _check_positive_int("in_channels", in_channels)
-        self.out_channels = _check_positive_int("out_channels", out_channels)
-        self.scale_factor = _check_positive_int("scale_factor", scale_factor)
+        self.in_channels = check_int(in_channels, "in_channels", minimum=1)
+        self.out_channels = check_int(out_channels, "out_channels", minimum=1)
+        self.scale_factor = check_int(scale_factor, "scale_factor", minimum=1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """``x`` (B, in_channels, h, w) -> (B, out_channels, h * s, w * s)."""
@@ -77,7 +73,7 @@ class ResizeConv(Upsampler):
 
     def __init__(self, in_channels: int, out_channels: int, scale_factor: int, kernel_size: int = 3) -> None:
         super().__init__(in_channels, out_channels, scale_factor)
-        kernel_size = _check_positive_int("kernel_size", kernel_size)
+        kernel_size = check_int(kernel_size, "kernel_size", minimum=1)
         if kernel_size % 2 == 0:
             raise ValueError(f"kernel_size must be odd so the output stays aligned, got {kernel_size}")
         self.conv = nn.Conv2d(in_channels, out_channels, kernel_size, padding=kernel_size // 2)
@@ -97,7 +93,7 @@ def deconv_geometry(scale_factor: int) -> tuple[int, int]:
     when ``s`` is even (``s = 2``: kernel 4, padding 1) and for ``m = 3`` when ``s`` is odd (``s = 1``:
     kernel 3, padding 1, an ordinary 3x3 convolution).
     """
-    s = _check_positive_int("scale_factor", scale_factor)
+    s = check_int(scale_factor, "scale_factor", minimum=1)
     multiple = 2 if s % 2 == 0 else 3
     kernel = multiple * s
     return kernel, (kernel - s) // 2
@@ -158,8 +154,8 @@ class SubPixel(Upsampler):
     ) -> None:
         super().__init__(in_channels, out_channels, scale_factor)
         # Hydra hands a ListConfig; keep plain ints so the module pickles and prints cleanly.
-        hidden = tuple(_check_positive_int(f"hidden_channels[{i}]", c) for i, c in enumerate(list(hidden_channels)))
-        kernel_size = _check_positive_int("kernel_size", kernel_size)
+        hidden = tuple(check_int(c, f"hidden_channels[{i}]", minimum=1) for i, c in enumerate(list(hidden_channels)))
+        kernel_size = check_int(kernel_size, "kernel_size", minimum=1)
         if kernel_size % 2 == 0:
             raise ValueError(f"kernel_size must be odd so the output stays aligned, got {kernel_size}")
         self.hidden_channels = hidden
