@@ -21,7 +21,13 @@ cpu:
   pose: [model.freeze_depth=true, data.augment.flip_mode=mirror, trainer.precision=32, trainer.max_epochs=10, trainer.max_steps=-1,
          trainer.check_val_every_n_epoch=5, model.scheduler.step_size=4, model.scheduler.gamma=0.4, data.num_workers=2,
          data.view_cache_mb=1024]
+  # The resolution sweep: the same number of epochs at every resolution (12 on the 266 frames of
+  # data=synthetic_hires: 396 steps at batch 8), validated every 2 epochs for the learning curves; the decoded,
+  # resized views are kept in the loader workers (1280x384 PNGs cost more to decode than a small step).
+  sweep: [trainer.max_epochs=12, trainer.max_steps=-1, trainer.check_val_every_n_epoch=2, data.num_workers=2,
+          data.view_cache_mb=1024]
 paper:
   stereo: []
   finetune: []
   pose: []
+  sweep: []

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
+from omegaconf import OmegaConf
 
+from superdepth.config import CONF_DIR
 from superdepth.tables import ablation
 from superdepth.tables.formatting import Column, aggregate_seeds, best_rows, latex_table, markdown_table
 
@@ -64,14 +67,67 @@ def test_the_ablation_driver_trains_every_variant_once_per_seed(capsys, tmp_path
     assert sum("experiment=paper_godard_fullres" in c for c in commands) == 2
 
 
-def test_the_sweep_trains_every_resolution_once_per_seed(capsys, tmp_path):
+def test_the_sweep_trains_every_model_and_resolution_once_per_seed(capsys, tmp_path):
     from superdepth.tables import resolution_sweep
 
     argv = ["--seeds", "3", "4", "--resolutions", "192x64 256x96 384x128", "--dry-run", "--runs-dir", str(tmp_path)]
     assert resolution_sweep.main([*argv, "--no-progress"]) == 0
     commands = [line for line in capsys.readouterr().out.splitlines() if "superdepth.train" in line]
-    assert len(commands) == 6
+    assert len(commands) == 12  # 2 models x 3 resolutions x 2 seeds
     for seed in (3, 4):
-        assert sorted(c.split("resolution=")[1].split()[0] for c in commands if f" seed={seed}" in c) == [
-            "192x64", "256x96", "384x128"
-        ]  # fmt: skip
+        for experiment in ("paper_godard_fullres", "paper_sp"):
+            mine = [c for c in commands if f" seed={seed}" in c and f"experiment={experiment} " in c]
+            assert sorted(c.split("resolution=")[1].split()[0] for c in mine) == ["192x64", "256x96", "384x128"]
+
+
+def test_the_default_sweep_is_the_issue_protocol(capsys, tmp_path):
+    """The published sweep: the paper's baseline and Ours-SP on the 1280x384 world, three resolutions spanning a
+    factor 4 in width at or below the world's size, the same number of epochs everywhere, two seeds."""
+    from superdepth.tables import resolution_sweep
+
+    assert resolution_sweep.main(["--dry-run", "--runs-dir", str(tmp_path), "--no-progress"]) == 0
+    commands = [line for line in capsys.readouterr().out.splitlines() if "superdepth.train" in line]
+    world = OmegaConf.load(CONF_DIR / "data" / "synthetic_hires.yaml").world
+    assert all("data=synthetic_hires" in c for c in commands)
+    sizes = {tuple(map(int, c.split("resolution=")[1].split()[0].split("x"))) for c in commands}
+    widths = sorted(w for w, _ in sizes)
+    assert len(sizes) >= 3 and widths[-1] >= 4 * widths[0]
+    assert all(w <= world.width and h <= world.height for w, h in sizes)
+    epochs = {c.split("trainer.max_epochs=")[1].split()[0] for c in commands}
+    assert len(epochs) == 1 and all("trainer.max_steps=-1" in c for c in commands)
+    assert {c.split(" seed=")[1].split()[0] for c in commands} == {"0", "1"}
+    assert {c.split("experiment=")[1].split()[0] for c in commands} == {"paper_godard_fullres", "paper_sp"}
+
+
+def test_the_sweep_tables_rank_each_model_on_its_own_and_keep_the_spread(tmp_path):
+    from superdepth.tables import resolution_sweep
+    from superdepth.tables.formatting import aggregate_seeds
+
+    runs = []
+    for seed, noise in ((0, 0.0), (1, 0.002)):
+        for model, key, base in (("Godard + full-res loss", "g", 0.20), ("Ours-SP", "sp", 0.10)):
+            for resolution, gain in (("128x32", 0.0), ("256x64", 0.05)):
+                value = base - gain * base + noise
+                metrics = {c.key: value for c in resolution_sweep.DEPTH_COLUMNS}
+                metrics.update(a1=1 - value, a2=1 - value / 2, a3=1 - value / 3)
+                runs.append({"model": model, "model_key": key, "resolution": resolution, "seed": seed,
+                             "group": f"{key}@{resolution}", "global_step": 10, "wall_time_s": 60.0,
+                             "num_images": 4, "run_dir": str(tmp_path / "none"), **metrics})  # fmt: skip
+    rows = aggregate_seeds(runs, [c.key for c in resolution_sweep.DEPTH_COLUMNS] + ["num_images"], group="group")
+    assert [(r["model"], r["resolution"], r["seeds"]) for r in rows] == [
+        ("Godard + full-res loss", "128x32", [0, 1]), ("Godard + full-res loss", "256x64", [0, 1]),
+        ("Ours-SP", "128x32", [0, 1]), ("Ours-SP", "256x64", [0, 1]),
+    ]  # fmt: skip
+    assert rows[0]["abs_rel"] == pytest.approx(0.201) and rows[0]["abs_rel_std"] == pytest.approx(0.002 / 2**0.5)
+    cfg = OmegaConf.create({"output": str(tmp_path / "sweep"), "data": "synthetic_hires",
+                            "evaluation": {"crop": "garg", "max_depth": 80.0, "median_scaling": False}})  # fmt: skip
+    resolution_sweep.write_sweep(rows, cfg, "python experiments/resolution_sweep.py", 120.0)
+    md = (tmp_path / "sweep.md").read_text()
+    godard, sp = md.split("### Ours-SP")
+    # Each model's better resolution is bold in its own table (0.190 vs 0.201: clear of the 0.0014 spreads).
+    assert "| 256x64 | **0.191 ± 0.001** |" in godard and "| 256x64 | **0.096 ± 0.001** |" in sp
+    record = json.loads((tmp_path / "sweep.json").read_text())
+    change = record["relative_change_percent"]
+    assert change["Ours-SP"][1]["abs_rel"] == pytest.approx(100 * (0.096 - 0.101) / 0.101)
+    assert (tmp_path / "sweep.tex").read_text().count(r"\begin{table}") == 2
+    assert (tmp_path / "sweep.png").read_bytes()[:4] == b"\x89PNG"

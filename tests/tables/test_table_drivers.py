@@ -194,38 +194,45 @@ def test_ablation_writes_five_rows_in_the_paper_layout_with_bold_best(tiny_ablat
 
 
 @pytest.mark.slow
-def test_a_second_ablation_reuses_every_run_and_the_sweep_shares_the_baseline(
-    tiny_ablation, tiny_run_overrides, monkeypatch
-):
+def test_a_second_ablation_reuses_every_run(tiny_ablation, tiny_run_overrides, monkeypatch):
     runs, output = tiny_ablation
     before = {p: p.stat().st_mtime_ns for p in runs.glob("*/metrics.json")}
     trained = []
     monkeypatch.setattr(subprocess, "run", lambda command, **kw: trained.append(command))
     assert ablation.main(["--runs-dir", str(runs), "--output", str(output), "--no-progress", *tiny_run_overrides]) == 0
     assert trained == [] and {p: p.stat().st_mtime_ns for p in runs.glob("*/metrics.json")} == before
-    monkeypatch.undo()
-    sweep_output = output.with_name("sweep")
-    status = resolution_sweep.main(
-        [
-            "--runs-dir",
-            str(runs),
-            "--output",
-            str(sweep_output),
-            "--resolutions",
-            "128x64 192x64",
-            "--no-progress",
-            *[o for o in tiny_run_overrides if not o.startswith("resolution=")],
-        ]
-    )
-    assert status == 0
-    rows = json.loads(output.with_suffix(".json").read_text())["rows"]
-    baseline_dir = next(r["run_dir"] for r in rows if r["key"] == "baseline")
-    sweep = json.loads(sweep_output.with_suffix(".json").read_text())
-    assert sweep["rows"][0]["run_dir"] == baseline_dir  # 128x64 is the ablation's baseline run, reused
-    assert [r["resolution"] for r in sweep["rows"]] == ["128x64", "192x64"]
-    assert sweep["relative_change_percent"][0] == {k: 0.0 for k in resolution_sweep.PLOTTED}
-    assert sweep_output.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert len(list(runs.iterdir())) == 6
+
+
+@pytest.mark.slow
+def test_the_sweep_trains_each_resolution_writes_fig_3_and_reuses_its_runs(tiny_run_overrides, tmp_path, monkeypatch):
+    runs, output = tmp_path / "runs", tmp_path / "sweep"
+    argv = [
+        "--runs-dir",
+        str(runs),
+        "--output",
+        str(output),
+        "--experiment",
+        "paper_baseline",
+        "--seeds",
+        "0",
+        "--resolutions",
+        "128x64 192x64",
+        "--no-progress",
+        *[o for o in tiny_run_overrides if not o.startswith("resolution=")],
+    ]
+    assert resolution_sweep.main(argv) == 0
+    sweep = json.loads(output.with_suffix(".json").read_text())
+    assert [(r["model"], r["resolution"]) for r in sweep["rows"]] == [
+        ("paper_baseline", "128x64"),
+        ("paper_baseline", "192x64"),
+    ]
+    assert all(r["seeds"] == [0] and "seed=0" in r["overrides"] for r in sweep["rows"])
+    assert sweep["relative_change_percent"]["paper_baseline"][0] == {k: 0.0 for k in resolution_sweep.PLOTTED}
+    assert output.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert output.with_suffix(".md").read_text().startswith("### paper_baseline\n\n| Resolution | Abs Rel |")
+    assert len(list(runs.iterdir())) == 2
+    monkeypatch.setattr(subprocess, "run", lambda command, **kw: pytest.fail(f"trained again: {command}"))
+    assert resolution_sweep.main(argv) == 0
 
 
 @pytest.mark.slow

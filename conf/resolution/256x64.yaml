@@ -1,0 +1,3 @@
+# Training resolution (width x height). DispNet takes any multiple of 32; its deeper skips are matched by size.
+width: 256
+height: 64
