@@ -13,14 +13,17 @@ ARGS   ?=
 HAS_CUDA := $(shell nvidia-smi -L >/dev/null 2>&1 && echo yes || echo no)
 TORCH_CPU := torch==2.13.0
 
-.PHONY: install lint test train bench ablation-table resolution-sweep odometry-table clean-venv help
+.PHONY: install lint test test-compile train bench bench-profile time-to-accuracy ablation-table resolution-sweep odometry-table clean-venv help
 
 help:
 	@echo "make test     install (once), check lint and format (ruff), and run the test suite"
 	@echo "make lint     ruff check and ruff format --check only"
+	@echo "make test-compile        the torch.compile (inductor) tests, minutes of compilation (not in make test)"
 	@echo "make train    install (once) and run the main job (experiment=quick) on the embedded synthetic world"
 	@echo "              ARGS=\"...\" passes Hydra overrides, e.g. ARGS=\"experiment=paper_sp data=kitti_eigen data.root=/data/kitti\""
-	@echo "make bench    throughput and memory per up-sampler / resolution / precision (results/bench.md)"
+	@echo "make bench    throughput, memory and % of the matmul / conv peak per up-sampler / resolution / precision (results/bench.md)"
+	@echo "make bench-profile       torch.profiler summary of one setting's training step -> runs/bench/profile.{md,json}"
+	@echo "make time-to-accuracy    train experiment=quick, wall time to val/abs_rel <= 0.25 (ARGS=\"--threshold 0.2 k=v ...\")"
 	@echo "make ablation-table      the paper's Table 1 (4 variants + Godard full-res) -> results/ablation.{md,tex,json}"
 	@echo "                         SEEDS=\"0 1\" (ablation, sweep): every run once per seed, cells mean +- std"
 	@echo "make resolution-sweep    the paper's Fig. 3 (metrics vs resolution) -> results/resolution_sweep.{md,tex,json,png}"
@@ -51,6 +54,10 @@ lint: $(STAMP)
 test: lint
 	$(PY) -m pytest $(ARGS)
 
+# The torch.compile (inductor) tests: minutes of kernel compilation, so not part of `make test`.
+test-compile: $(STAMP)
+	$(PY) -m pytest -m inductor $(ARGS)
+
 train: $(STAMP)
 	$(PY) -m superdepth.train experiment=quick $(ARGS)
 
@@ -61,6 +68,14 @@ PUBLISH     ?= $(if $(strip $(ARGS)),,--publish)
 # Training / inference throughput per up-sampler, resolution, precision, memory format -> results/bench.{json,md}
 bench: $(STAMP)
 	$(PY) -m superdepth.bench $(PUBLISH) $(ARGS)
+
+# Where one setting's training step spends its time (ARGS="--resolution 1024x384 --upsampler resize_conv ...").
+bench-profile: $(STAMP)
+	$(PY) -m superdepth.bench profile $(ARGS)
+
+# Wall time of `make train`'s experiment to a validation Abs Rel, from its TensorBoard events -> <run>/time_to_accuracy.*
+time-to-accuracy: $(STAMP)
+	$(PY) -m superdepth.bench time-to-accuracy $(ARGS)
 
 # The table drivers (experiments/). Runs live in runs/tables/ and are reused (or resumed) when they exist.
 DATA        ?=

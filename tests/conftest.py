@@ -35,10 +35,13 @@ def tiny_world(tmp_path_factory) -> Path:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Tests marked ``gpu`` need CUDA: skipped, with the reason, where there is none."""
-    if torch.cuda.is_available():
-        return
-    skip = pytest.mark.skip(reason="needs a CUDA device (torch.cuda.is_available() is false)")
+    """Tests marked ``gpu`` need CUDA: skipped, with the reason, where there is none. Tests marked ``inductor``
+    compile with torch.compile for minutes: they run when asked for (``make test-compile``: ``-m inductor``)."""
+    inductor_asked = "inductor" in (config.getoption("-m") or "")
+    skip_inductor = pytest.mark.skip(reason="compiles for minutes: run with `make test-compile` (pytest -m inductor)")
+    skip_gpu = pytest.mark.skip(reason="needs a CUDA device (torch.cuda.is_available() is false)")
     for item in items:
-        if "gpu" in item.keywords:
-            item.add_marker(skip)
+        if "inductor" in item.keywords and not inductor_asked:
+            item.add_marker(skip_inductor)
+        if "gpu" in item.keywords and not torch.cuda.is_available():
+            item.add_marker(skip_gpu)

@@ -56,3 +56,10 @@ validate: true
 # Decoded, resized training / validation views kept per loading process, MiB (each loader worker its own;
 # persistent workers keep them across epochs); 0: decode every image each time. Samples are identical either way.
 view_cache_mb: 0
+# Read training / validation images from copies pre-resized to height x width on disk instead of decoding the
+# full-size files (docs/data_loading.md): prepare_data makes them once, with a progress bar; a source whose byte
+# size or mtime changes is re-made. Samples are identical either way; the disk holds 3 x width x height bytes per
+# image (1.2 MB at 1024x384).
+resized_cache: false
+# The folder of those copies: one folder per data root and resolution inside it.
+resized_cache_dir: ${paths.cache_dir}/resized_images

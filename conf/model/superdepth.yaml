@@ -8,6 +8,9 @@ eval_post_process: false
 on_nonfinite: raise
 log_images_every_n_steps: 250
 channels_last: true
+# torch.compile (inductor) of the depth net and the stereo loss when training starts: the first step takes the
+# compile time (docs/training.md); without a C++ compiler (CPU) or triton (CUDA) the run stays eager, with a warning.
+compile: false
 # Pose stage only: train the pose net alone on the frozen depth net's disparity (fast iteration); false is the
 # paper's joint optimisation of Eq. 3 and Eq. 8.
 freeze_depth: false
@@ -35,6 +38,9 @@ depth_net:
   # progress in 45 steps in fp32. null restores the plain sigmoid.
   initial_disparity: 0.02
   width_multiplier: 1.0
+  # Recompute each encoder block's inner activation in the backward pass instead of keeping it (less memory, one
+  # more encoder forward per step; same gradients): for the 2048x768 setting (docs/training.md has the figures).
+  checkpoint_encoder: false
 
 stereo_loss:
   _target_: superdepth.losses.objectives.StereoLoss

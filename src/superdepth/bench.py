@@ -9,20 +9,49 @@ they are measured with CUDA events. A training step is DispNet forward + StereoL
 on random images; inference is a no-grad forward of one batch, reported per image. Results go to
 ``runs/bench/bench.json`` and a markdown table (``bench.md``), or with ``--publish`` to ``results/`` (which
 ``make bench`` without ``ARGS`` does). This is a benchmark, not a test.
+
+Beside the settings, the same invocation measures the machine's peak (:func:`peak`, in a process of its own):
+a bf16 and an fp32 4096x4096 matmul and a bf16 channels_last 3x3 convolution 128 -> 128 on (4, 128, 96, 256),
+as GFLOP/s. Each setting's training step is counted once with ``torch.utils.flop_counter.FlopCounterMode``
+(forward and backward; convolutions and the total), which gives the achieved GFLOP/s of the step and its
+fraction of the bf16 convolution peak (issue 17's target: 50 %).
+
+:func:`build_step` is the one place where the network, the loss, the optimiser and the inputs of a setting are
+made; :func:`measure`, :func:`superdepth.profiling.profile_step` and the FLOP count all run the step it returns.
 """
 
 from __future__ import annotations
 
+import contextlib
 import platform
 import resource
 import runpy
 import statistics
 import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["UPSAMPLERS", "machine_description", "markdown", "measure"]
+__all__ = [
+    "PEAK_CONV_SHAPE",
+    "PEAK_MATMUL_SIZE",
+    "UPSAMPLERS",
+    "TrainStep",
+    "build_step",
+    "conv_flops",
+    "count_flops",
+    "machine_description",
+    "markdown",
+    "measure",
+    "peak",
+    "peak_fraction",
+    "timer",
+]
 
 UPSAMPLERS = ("resize_conv", "deconv", "subpixel", "bilinear")
+PEAK_MATMUL_SIZE = 4096
+PEAK_CONV_SHAPE = (4, 128, 96, 256)  # (B, C, H, W): a DispNet decoder level's size at 1024x384, 128 channels
+_GIGA = 1e9
 
 
 def _sync(device: str) -> None:
@@ -31,6 +60,189 @@ def _sync(device: str) -> None:
 
     if device == "cuda":
         torch.cuda.synchronize()
+
+
+def timer(device: str) -> Callable[[Callable[[], Any]], float]:
+    """``timed(fn)``: the seconds one call of ``fn`` takes; on CUDA between two CUDA events around it (the
+    device's time, the launch queue drained first), elsewhere by ``time.perf_counter``."""
+    # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
+    import torch
+
+    def timed(fn: Callable[[], Any]) -> float:
+        if device == "cuda":
+            torch.cuda.synchronize()
+            start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
+            start.record()
+            fn()
+            end.record()
+            torch.cuda.synchronize()
+            return start.elapsed_time(end) / 1000.0
+        begin = time.perf_counter()
+        fn()
+        return time.perf_counter() - begin
+
+    return timed
+
+
+def _median_time(fn: Callable[[], Any], device: str, reps: int, warmup: int) -> float:
+    timed = timer(device)
+    return statistics.median([timed(fn) for _ in range(warmup + reps)][warmup:])
+
+
+@dataclass
+class TrainStep:
+    """One setting's training step on fixed random images: ``step()`` is zero_grad, forward + loss, backward,
+    optimiser step; ``infer()`` a no-grad forward. ``annotate=True`` marks the phases for the profiler
+    (``bench::forward``, ``bench::backward``, ``bench::optimizer``)."""
+
+    net: Any
+    loss_fn: Any
+    optimizer: Any
+    images: Any
+    source: Any
+    autocast: Any
+    device: str
+
+    def step(self, annotate: bool = False) -> None:
+        # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
+        import torch
+
+        def phase(name: str) -> contextlib.AbstractContextManager:
+            return torch.profiler.record_function(f"bench::{name}") if annotate else contextlib.nullcontext()
+
+        with phase("optimizer"):
+            self.optimizer.zero_grad(set_to_none=True)
+        with phase("forward"), self.autocast:
+            loss, _ = self.loss_fn(self.net(self.images), self.images, self.source)
+        with phase("backward"):
+            loss.backward()
+        with phase("optimizer"):
+            self.optimizer.step()
+
+    def infer(self) -> None:
+        # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
+        import torch
+
+        with torch.no_grad(), self.autocast:
+            self.net(self.images)
+
+
+def build_step(
+    upsampler: str,
+    width: int,
+    height: int,
+    batch: int,
+    precision: str,
+    channels_last: bool,
+    device: str,
+    width_multiplier: float = 1.0,
+    compile: bool = False,
+) -> TrainStep:
+    """The network, loss, optimiser and inputs of one setting (seed 0): the one place they are built, so that a
+    variant changes here and every measurement runs it. ``compile``: the net and the loss through
+    ``torch.compile`` (:func:`superdepth.compilation.compile_modules`, as ``model.compile=true`` trains); a
+    machine without a compiler refuses the setting instead of timing the eager step under a compiled label."""
+    # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
+    import torch
+
+    from superdepth.losses.objectives import StereoLoss  # imports torch: same reason
+    from superdepth.networks.dispnet import DispNet  # imports torch: same reason
+
+    torch.manual_seed(0)
+    memory_format = torch.channels_last if channels_last else torch.contiguous_format
+    net = DispNet(disp_upsampler=upsampler, width_multiplier=width_multiplier).to(device)
+    net = net.to(memory_format=memory_format)
+    loss_fn = StereoLoss()
+    optimizer = torch.optim.Adam(net.parameters(), lr=1e-4, fused=True)
+    images = torch.rand(batch, 3, height, width, device=device).contiguous(memory_format=memory_format)
+    source = torch.rand(batch, 3, height, width, device=device)
+    autocast = torch.autocast(device_type=device, dtype=torch.bfloat16, enabled=precision == "bf16-mixed")
+    if compile:
+        from superdepth.compilation import compile_modules, compiler_missing  # imports torch: same reason
+
+        reason = compiler_missing(device)
+        if reason is not None:
+            raise RuntimeError(f"--compile on: {reason}")
+        compile_modules([net, loss_fn], device, key="bench --compile")
+    return TrainStep(net, loss_fn, optimizer, images, source, autocast, device)
+
+
+def conv_flops(batch: int, in_channels: int, out_channels: int, kernel: int, height: int, width: int) -> int:
+    """FLOPs of a dense 2-D convolution's forward (one multiply and one add per tap, no bias):
+    ``2 * B * Cin * Cout * k * k * H_out * W_out``, the count of ``FlopCounterMode``."""
+    return 2 * batch * in_channels * out_channels * kernel * kernel * height * width
+
+
+def count_flops(fn: Callable[[], Any]) -> dict[str, Any]:
+    """Run ``fn`` once under ``torch.utils.flop_counter.FlopCounterMode``: ``{"total", "convolution", "by_op"}``
+    in FLOPs. The counter counts matrix products and convolutions (forward and backward), nothing elementwise."""
+    # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as counter:
+        fn()
+    by_op = {str(op): int(n) for op, n in counter.get_flop_counts().get("Global", {}).items()}
+    convolution = sum(n for op, n in by_op.items() if "conv" in op)
+    return {"total": int(counter.get_total_flops()), "convolution": convolution, "by_op": by_op}
+
+
+def peak(
+    device: str,
+    matmul_size: int = PEAK_MATMUL_SIZE,
+    conv_shape: Sequence[int] = PEAK_CONV_SHAPE,
+    reps: int = 5,
+    warmup: int = 2,
+) -> dict[str, dict[str, Any]]:
+    """The machine's reference rates, median of ``reps`` calls after ``warmup``: ``matmul_bf16`` and
+    ``matmul_fp32`` (``matmul_size`` square), ``conv_bf16_channels_last`` (3x3, stride 1, padding 1, C -> C on
+    ``conv_shape`` = (B, C, H, W), forward, no bias). Each: ``what``, ``gflop`` (per call), ``seconds``,
+    ``gflop_per_s``."""
+    # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
+    import torch
+
+    torch.manual_seed(0)
+    n = int(matmul_size)
+    batch, channels, height, width = (int(v) for v in conv_shape)
+    results: dict[str, dict[str, Any]] = {}
+
+    def record(key: str, what: str, flops: int, fn: Callable[[], Any]) -> None:
+        with torch.no_grad():
+            seconds = _median_time(fn, device, reps, warmup)
+        results[key] = {
+            "what": what,
+            "gflop": flops / _GIGA,
+            "seconds": seconds,
+            "gflop_per_s": flops / seconds / _GIGA,
+        }
+
+    for name, dtype in (("bf16", torch.bfloat16), ("fp32", torch.float32)):
+        a = torch.randn(n, n, device=device, dtype=dtype)
+        b = torch.randn(n, n, device=device, dtype=dtype)
+        what = f"{name} {n}x{n} matmul"
+        if dtype == torch.float32:  # "high" or "medium" would let it run in TF32 or bf16 on CUDA
+            what += f" (float32_matmul_precision {torch.get_float32_matmul_precision()})"
+        record(f"matmul_{name}", what, 2 * n**3, lambda a=a, b=b: a @ b)
+        del a, b
+    x = torch.randn(batch, channels, height, width, device=device, dtype=torch.bfloat16)
+    x = x.contiguous(memory_format=torch.channels_last)
+    weight = torch.randn(channels, channels, 3, 3, device=device, dtype=torch.bfloat16) / (3 * channels**0.5)
+    weight = weight.contiguous(memory_format=torch.channels_last)
+    record(
+        "conv_bf16_channels_last",
+        f"bf16 channels_last 3x3 conv {channels}->{channels} on ({batch}, {channels}, {height}, {width})",
+        conv_flops(batch, channels, channels, 3, height, width),
+        lambda: torch.nn.functional.conv2d(x, weight, padding=1),
+    )
+    return results
+
+
+def peak_fraction(row: dict[str, Any], peaks: dict[str, dict[str, Any]] | None) -> float | None:
+    """The achieved GFLOP/s of a row's training step over the bf16 convolution peak; ``None`` without either."""
+    conv_peak = (peaks or {}).get("conv_bf16_channels_last", {}).get("gflop_per_s")
+    achieved = row.get("train_gflop_per_s")
+    if not conv_peak or achieved is None:
+        return None
+    return achieved / conv_peak
 
 
 def measure(
@@ -43,57 +255,33 @@ def measure(
     steps: int,
     warmup: int,
     device: str,
+    width_multiplier: float = 1.0,
+    compile: bool = False,
 ) -> dict[str, Any]:
-    """One setting, in this process."""
+    """One setting, in this process: train and inference times, peak memory, the train step's FLOPs. With
+    ``compile`` the first train and inference calls (which compile) are reported as ``compile_s`` and
+    ``infer_compile_s`` and never timed as steps."""
     # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
     import torch
 
-    from superdepth.losses.objectives import StereoLoss  # imports torch: same reason
-    from superdepth.networks.dispnet import DispNet  # imports torch: same reason
-
-    torch.manual_seed(0)
-    net = DispNet(disp_upsampler=upsampler).to(device)
-    loss_fn = StereoLoss()
-    memory_format = torch.channels_last if channels_last else torch.contiguous_format
-    net = net.to(memory_format=memory_format)
-    optimizer = torch.optim.Adam(net.parameters(), lr=1e-4, fused=True)
-    images = torch.rand(batch, 3, height, width, device=device).contiguous(memory_format=memory_format)
-    source = torch.rand(batch, 3, height, width, device=device)
-    autocast = torch.autocast(device_type=device, dtype=torch.bfloat16, enabled=precision == "bf16-mixed")
-
-    def timed(fn) -> float:
-        if device == "cuda":
-            start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
-            start.record()
-            fn()
-            end.record()
-            torch.cuda.synchronize()
-            return start.elapsed_time(end) / 1000.0
-        begin = time.perf_counter()
-        fn()
-        return time.perf_counter() - begin
-
-    def train_step() -> None:
-        optimizer.zero_grad(set_to_none=True)
-        with autocast:
-            loss, _ = loss_fn(net(images), images, source)
-        loss.backward()
-        optimizer.step()
-
-    def infer() -> None:
-        with torch.no_grad(), autocast:
-            net(images)
-
+    step = build_step(upsampler, width, height, batch, precision, channels_last, device, width_multiplier, compile)
+    timed = timer(device)
     if device == "cuda":
         torch.cuda.reset_peak_memory_stats()
-    train_times = [timed(train_step) for _ in range(warmup + steps)][warmup:]
-    net.eval()
-    infer_times = [timed(infer) for _ in range(warmup + steps)][warmup:]
+    step.net.train()
+    compile_s = timed(step.step) if compile else None
+    train_times = [timed(step.step) for _ in range(warmup + steps)][warmup:]
+    step.net.eval()
+    infer_compile_s = timed(step.infer) if compile else None
+    infer_times = [timed(step.infer) for _ in range(warmup + steps)][warmup:]
     _sync(device)
     if device == "cuda":
         peak_gb = torch.cuda.max_memory_allocated() / 2**30
     else:
         peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # kB on Linux
+    # Counted after the timing and the memory reading: the counter's dispatch mode slows the step it counts.
+    step.net.train()
+    flops = count_flops(step.step)
     train_s = statistics.median(train_times)
     return {
         "upsampler": upsampler,
@@ -102,10 +290,18 @@ def measure(
         "precision": precision,
         "channels_last": channels_last,
         "device": device,
+        "width_multiplier": width_multiplier,
+        "compile": compile,
+        "compile_s": compile_s,
+        "infer_compile_s": infer_compile_s,
         "train_images_per_s": batch / train_s,
         "train_step_s": train_s,
         "infer_ms_per_image": 1000.0 * statistics.median(infer_times) / batch,
         "peak_memory_gb": peak_gb,
+        "train_step_gflop": flops["total"] / _GIGA,
+        "train_step_conv_gflop": flops["convolution"] / _GIGA,
+        "train_gflop_per_s": flops["total"] / train_s / _GIGA,
+        "train_step_flops_by_op": flops["by_op"],
     }
 
 
@@ -118,19 +314,42 @@ def machine_description(device: str) -> str:
     return f"{platform.processor() or platform.machine()}, {torch.get_num_threads()} threads"
 
 
-def markdown(rows: list[dict[str, Any]], machine: str) -> str:
-    lines = [
-        f"Machine: {machine}. Median of the timed steps after warm-up; one process per row.",
-        "",
+def _number(value: Any, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def markdown(rows: list[dict[str, Any]], machine: str, peaks: dict[str, dict[str, Any]] | None = None) -> str:
+    """The peak rates (when measured) and one table row per setting."""
+    lines = [f"Machine: {machine}. Median of the timed steps after warm-up; one process per row.", ""]
+    if peaks:
+        lines += ["Peak in the same run (median after warm-up, its own process):", ""]
+        lines += [
+            f"- {p['what']}: {p['gflop_per_s']:.1f} GFLOP/s ({p['seconds'] * 1000:.2f} ms)" for p in peaks.values()
+        ]
+        lines += [
+            "",
+            "Train GFLOP: FlopCounterMode's count of one training step (forward + backward; convolutions and matrix "
+            "products only). % of peak: the step's achieved GFLOP/s over the bf16 channels_last convolution's.",
+            "",
+        ]
+    lines += [
         "| up-sampler | resolution | batch | precision | channels_last | train img/s | train step (s) "
-        "| inference ms/img | peak memory (GB) |",
-        "|---|---|---:|---|---|---:|---:|---:|---:|",
+        "| inference ms/img | peak memory (GB) | train GFLOP (conv / total) | train GFLOP/s | % of bf16 conv peak |",
+        "|---|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
+        fraction = peak_fraction(r, peaks)
+        gflop = f"{r['train_step_conv_gflop']:.1f} / {r['train_step_gflop']:.1f}" if "train_step_gflop" in r else "-"
+        upsampler = r["upsampler"] + (
+            f" (width x{r['width_multiplier']:g})" if r.get("width_multiplier", 1) != 1 else ""
+        )
+        if r.get("compile"):
+            upsampler += f", compiled in {r['compile_s']:.0f} s"
         lines.append(
-            f"| {r['upsampler']} | {r['resolution']} | {r['batch']} | {r['precision']} | {r['channels_last']} "
+            f"| {upsampler} | {r['resolution']} | {r['batch']} | {r['precision']} | {r['channels_last']} "
             f"| {r['train_images_per_s']:.2f} | {r['train_step_s']:.3f} | {r['infer_ms_per_image']:.1f} "
-            f"| {r['peak_memory_gb']:.2f} |"
+            f"| {r['peak_memory_gb']:.2f} | {gflop} | {_number(r.get('train_gflop_per_s'), '.1f')} "
+            f"| {_number(None if fraction is None else 100 * fraction, '.1f')} |"
         )
     return "\n".join(lines) + "\n"
 

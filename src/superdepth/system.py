@@ -34,6 +34,7 @@ from torch import nn
 
 from superdepth import __version__, viz
 from superdepth.checkpoint import CONFIG_KEY
+from superdepth.compilation import compile_modules
 from superdepth.frozen_disparity_cache import FrozenDisparityCache
 from superdepth.geometry.camera import disparity_to_depth
 from superdepth.geometry.warp import autocast_disabled
@@ -82,6 +83,9 @@ class SuperDepthModule(pl.LightningModule):
         frozen_disparity_cache_mb: with ``freeze_depth``, keep the frozen net's disparity of each training
             sample (dataset index, mirrored) in host memory up to this many MiB and reuse it in later epochs
             (:class:`~superdepth.frozen_disparity_cache.FrozenDisparityCache`); 0 recomputes it every step.
+        compile: compile the depth net and the stereo loss with ``torch.compile`` when fitting starts
+            (:func:`~superdepth.compilation.compile_modules`: eager, with a warning, where no compiler is present).
+            Evaluation and prediction outside ``fit`` stay eager.
     """
 
     def __init__(
@@ -101,6 +105,7 @@ class SuperDepthModule(pl.LightningModule):
         channels_last: bool = False,
         freeze_depth: bool = False,
         frozen_disparity_cache_mb: float = 2048.0,
+        compile: bool = False,
     ) -> None:
         super().__init__()
         if stage not in STAGES:
@@ -123,6 +128,8 @@ class SuperDepthModule(pl.LightningModule):
         self.log_images_every_n_steps = int(log_images_every_n_steps)
         self.channels_last = bool(channels_last)
         self.freeze_depth = bool(freeze_depth)
+        self.compile_requested = bool(compile)
+        self.compiled = False
         if self.freeze_depth:
             self.depth_net.requires_grad_(False)
         # Not module state: rebuilt from the frozen net in every fit, never saved with the weights.
@@ -267,6 +274,9 @@ class SuperDepthModule(pl.LightningModule):
     def on_fit_start(self) -> None:
         if self.on_nonfinite == "skip" and self.trainer.world_size > 1:
             raise ValueError("model.on_nonfinite=skip cannot be used with more than one process; use 'raise'")
+        if self.compile_requested and not self.compiled:
+            # Here, not in __init__: the device is known, and a module built only to load weights compiles nothing.
+            self.compiled = compile_modules([self.depth_net, self.stereo_loss], self.device.type)
 
     # ------------------------------------------------------------------ evaluation
     def update_depth_metrics(self, metric: DepthMetrics, batch: Mapping[str, Any]) -> None:

@@ -39,6 +39,7 @@ loss compares are augmented alike (as in Godard et al. 2017).
 from __future__ import annotations
 
 import logging
+import os
 import random
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -53,6 +54,7 @@ from torch.utils.data._utils.collate import default_collate
 from superdepth.data.kitti.frames import FLIP_MODES, README_HINT, StereoFrameDataset
 from superdepth.data.kitti.odometry import KittiOdometryDataset
 from superdepth.data.kitti.raw import KittiRawDataset, require_root
+from superdepth.data.resized_cache import ResizedImageCache
 from superdepth.data.sampling import EpochSampler
 from superdepth.data.stereo_folder.dataset import StereoFolderDataset, read_sequence_split
 from superdepth.data.stereo_folder.layout import StereoFolderLayout
@@ -139,6 +141,11 @@ class KittiDataModule(LightningDataModule):
         view_cache_mb: training and validation datasets keep up to this many MiB of decoded, resized views in each
             loading process (every loader worker holds its own; they last across epochs with persistent workers).
             0 decodes every image each time. The samples are identical either way.
+        resized_cache: training and validation datasets read their images from a cache of copies resized to
+            ``height x width`` on disk (:mod:`superdepth.data.resized_cache`): made by :meth:`prepare_data` (rank 0,
+            with a progress bar), where missing re-made by the loaders, and re-made for a source whose byte size or
+            mtime changed. The samples are identical either way.
+        resized_cache_dir: the cache's folder; each data root and resolution gets its own folder inside it.
     """
 
     def __init__(
@@ -175,6 +182,8 @@ class KittiDataModule(LightningDataModule):
         view_cache_mb: float = 0,
         rectification_check: bool = True,
         rectification_tolerance_px: float = 1.0,
+        resized_cache: bool = False,
+        resized_cache_dir: str | Path | None = None,
     ):
         super().__init__()
         if layout not in LAYOUTS:
@@ -244,6 +253,12 @@ class KittiDataModule(LightningDataModule):
                 "with empty caches, so the cache saves nothing across epochs",
                 self.view_cache_mb,
             )
+        if not isinstance(resized_cache, bool):
+            raise ConfigError(f"data.resized_cache must be true or false, got {resized_cache!r}")
+        if resized_cache and not resized_cache_dir:
+            raise ConfigError("data.resized_cache=true needs data.resized_cache_dir, the folder to keep the images in")
+        self.resized_cache = resized_cache
+        self.resized_cache_dir = Path(resized_cache_dir).expanduser() if resized_cache_dir else None
         self.datasets: dict[str, Dataset] = {}
         self._resume_batches = 0
 
@@ -281,10 +296,26 @@ class KittiDataModule(LightningDataModule):
 
     # Preparation and datasets.
     def prepare_data(self) -> None:
-        """Render the synthetic world on first use (rank 0 only); for KITTI, check that the root exists."""
+        """Render the synthetic world on first use (rank 0 only); for KITTI, check that the root exists. With
+        ``resized_cache``, make the resized images of the training and validation datasets that are not current."""
         if self.world is not None:
             ensure_world(self.world_root, **self.world)
         require_root(self.root, self._root_name)
+        cache = self._resized_image_cache()
+        if cache is not None:
+            # The datasets are built here only for their file lists and dropped: Lightning runs prepare_data in one
+            # process per node, so state kept here would exist on that rank alone (setup builds them everywhere).
+            files = set()
+            for stage in ("train", "val"):
+                dataset = self.build_dataset(stage)
+                if dataset is not None:
+                    files.update(dataset.image_files())
+            cache.build(files, workers=max(1, min(self.num_workers, os.cpu_count() or 1)))
+
+    def _resized_image_cache(self) -> ResizedImageCache | None:
+        if not self.resized_cache:
+            return None
+        return ResizedImageCache(self.resized_cache_dir, self.root, self.width, self.height)
 
     def _split_path(self, stage: str) -> Path | None:
         name = self.splits[stage]
@@ -322,6 +353,8 @@ class KittiDataModule(LightningDataModule):
             flip_mode=self.flip_mode,
             validate=self.validate,
             view_cache_mb=self.view_cache_mb if stage in ("train", "val") else 0,
+            # Test and predict samples are read once per run: caching them would cost a write for each read.
+            resized_cache=self._resized_image_cache() if stage in ("train", "val") else None,
         )
         if self.layout == "stereo_folder":
             names, frames = self._stereo_sequences()[stage], None

@@ -29,13 +29,20 @@ __all__ = [
     "image_to_tensor",
     "image_to_uint8",
     "mirror_sample",
+    "RESIZE_FILTER",
     "resize_image",
+    "resize_to_uint8",
     "resize_view",
+    "resized_intrinsics",
     "swap_stereo",
     "uint8_to_float",
 ]
 
 IMAGE_KEYS = ("image", "stereo", "context", "context_stereo")
+# The one resize filter of the loaders. The on-disk resized cache (superdepth.data.resized_cache) records its name
+# and Pillow's version, so that a change of either re-makes the cached images instead of serving ones resized the
+# old way; any other change to how a view is decoded or resized must raise that module's FORMAT_VERSION.
+RESIZE_FILTER = Image.Resampling.BILINEAR
 SWAP_PAIRS = (("image", "stereo"), ("context", "context_stereo"))
 
 
@@ -55,16 +62,26 @@ def uint8_to_float(view: torch.Tensor) -> torch.Tensor:
     return view.float().div_(255.0)
 
 
-def resize_view(image: Image.Image, K: np.ndarray, width: int, height: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """:func:`resize_image` with the image kept as ``(3, height, width)`` uint8 (what a view cache holds)."""
+def resize_to_uint8(image: Image.Image, width: int, height: int) -> torch.Tensor:
+    """``(3, height, width)`` uint8: the RGB image resized with :data:`RESIZE_FILTER` (unchanged at that size)."""
     if width <= 0 or height <= 0:
         raise ValueError(f"width and height must be positive, got {width} x {height}")
-    scale_x = width / image.width
-    scale_y = height / image.height
     if image.size != (width, height):
-        image = image.resize((width, height), resample=Image.BILINEAR)
-    K_new = scale_intrinsics(torch.as_tensor(K, dtype=torch.float64).reshape(1, 3, 3), scale_x, scale_y)[0]
-    return image_to_uint8(image), K_new.float()
+        image = image.resize((width, height), resample=RESIZE_FILTER)
+    return image_to_uint8(image)
+
+
+def resized_intrinsics(K: np.ndarray, size: tuple[int, int], width: int, height: int) -> torch.Tensor:
+    """``(3, 3)`` float32 intrinsics at ``width x height`` of ``K`` ``(3, 3)``, valid at ``size`` = (width, height)
+    in pixels (:func:`superdepth.geometry.camera.scale_intrinsics`)."""
+    scale_x, scale_y = width / size[0], height / size[1]
+    return scale_intrinsics(torch.as_tensor(K, dtype=torch.float64).reshape(1, 3, 3), scale_x, scale_y)[0].float()
+
+
+def resize_view(image: Image.Image, K: np.ndarray, width: int, height: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`resize_image` with the image kept as ``(3, height, width)`` uint8 (what a view cache holds)."""
+    view = resize_to_uint8(image, width, height)
+    return view, resized_intrinsics(K, image.size, width, height)
 
 
 def resize_image(image: Image.Image, K: np.ndarray, width: int, height: int) -> tuple[torch.Tensor, torch.Tensor]:

@@ -64,6 +64,7 @@ from collections.abc import Sequence
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.utils.checkpoint import checkpoint
 
 from superdepth.checks import SIZE_MULTIPLE, check_image, nearest_valid_size
 from superdepth.networks.upsamplers import UpsamplerFactory, build_upsampler
@@ -151,6 +152,9 @@ class DispNet(nn.Module):
             values give fast networks for tests). The up-sampler's own hidden widths are not scaled.
         stride_first: put each encoder block's stride in its first convolution (see module docstring).
         input_mean, input_std: input normalisation ``(image - mean) / std``.
+        checkpoint_encoder: in training, keep only each encoder block's output and recompute the block's inner
+            activation in the backward pass (``torch.utils.checkpoint``, non-reentrant): less activation memory
+            for one more encoder forward per step; the gradients are the same.
     """
 
     def __init__(
@@ -165,6 +169,7 @@ class DispNet(nn.Module):
         input_mean: float = 0.45,
         input_std: float = 0.225,
         initial_disparity: float | None = None,
+        checkpoint_encoder: bool = False,
     ) -> None:
         super().__init__()
         if disp_resolution not in DISP_RESOLUTIONS:
@@ -182,6 +187,7 @@ class DispNet(nn.Module):
         self.max_disparity = float(max_disparity)
         self.input_mean = float(input_mean)
         self.input_std = float(input_std)
+        self.checkpoint_encoder = bool(checkpoint_encoder)
 
         def scaled(channels: int) -> int:
             return max(1, round(channels * width_multiplier))
@@ -241,8 +247,9 @@ class DispNet(nn.Module):
         self.check_input(image)
         x = (image - self.input_mean) / self.input_std
         skips: list[torch.Tensor] = []
+        recompute = self.checkpoint_encoder and self.training and torch.is_grad_enabled()
         for block in self.encoder:
-            x = block(x)
+            x = checkpoint(block, x, use_reentrant=False) if recompute else block(x)
             skips.append(x)
 
         num_levels = len(self.decoder_convs)

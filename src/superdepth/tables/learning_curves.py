@@ -19,8 +19,13 @@ __all__ = ["plot_learning_curves", "read_scalar"]
 log = logging.getLogger(__name__)
 
 
-def read_scalar(run_dir: str | Path, tag: str = "val/abs_rel") -> list[tuple[int, float]]:
-    """``(step, value)`` of every ``tag`` event in ``<run_dir>/tensorboard``, by step; ``[]`` without events."""
+def read_scalar(
+    run_dir: str | Path, tag: str = "val/abs_rel", wall_times: bool = False
+) -> list[tuple[int, float]] | list[tuple[int, float, float]]:
+    """``(step, value)`` of every ``tag`` event in ``<run_dir>/tensorboard``, by step; ``[]`` without events.
+
+    ``wall_times=True``: ``(step, value, wall_time)`` triples, ``wall_time`` the event's (seconds since the
+    epoch, when the logger wrote it). Of several events at one step (a resumed run) the last one read is kept."""
     # TensorBoard's reader imports in ~1 s; only the drivers that draw curves pay it.
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -31,6 +36,9 @@ def read_scalar(run_dir: str | Path, tag: str = "val/abs_rel") -> list[tuple[int
     accumulator.Reload()
     if tag not in accumulator.Tags().get("scalars", []):
         return []
+    if wall_times:
+        events = {int(e.step): (int(e.step), float(e.value), float(e.wall_time)) for e in accumulator.Scalars(tag)}
+        return [events[step] for step in sorted(events)]
     by_step = {int(event.step): float(event.value) for event in accumulator.Scalars(tag)}
     return sorted(by_step.items())
 

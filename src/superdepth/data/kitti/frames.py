@@ -22,11 +22,17 @@ from torch.utils.data import Dataset
 
 from superdepth.data.kitti.gt_npz import count_gt_npz, read_gt_npz_item
 from superdepth.data.kitti.splits import MissingFilesError, SplitEntry, check_files_exist, check_inside_root
-from superdepth.data.transforms import flip_with_swap, mirror_sample, resize_view, uint8_to_float
+from superdepth.data.transforms import (
+    flip_with_swap,
+    mirror_sample,
+    resize_to_uint8,
+    resized_intrinsics,
+    uint8_to_float,
+)
 from superdepth.data.view_cache import ViewCache
 from superdepth.errors import DataError
 
-__all__ = ["DirectoryCache", "FrameLayout", "StereoFrameDataset", "read_rgb_image"]
+__all__ = ["DirectoryCache", "FrameLayout", "ResizedViews", "StereoFrameDataset", "read_rgb_image"]
 
 log = logging.getLogger(__name__)
 
@@ -151,6 +157,19 @@ class FrameLayout(Protocol):
     def gt_depth(self, folder: str, camera: int, frame: int, source: str, vel_depth: bool = True) -> np.ndarray: ...
 
 
+class ResizedViews(Protocol):
+    """Views already at the training size, instead of decoding and resizing: the on-disk cache
+    :class:`superdepth.data.resized_cache.ResizedImageCache` (not imported here: it imports this module's
+    ``read_rgb_image``, the decode it must share with the loaders)."""
+
+    width: int
+    height: int
+
+    def load(self, source: Path) -> tuple[torch.Tensor, tuple[int, int]]:
+        """``(3, height, width)`` uint8 view of ``source`` and the ``(width, height)`` it decodes to, pixels."""
+        ...
+
+
 @dataclass(frozen=True)
 class _Sample:
     entry: SplitEntry
@@ -184,6 +203,9 @@ class StereoFrameDataset(Dataset):
         validate: check every referenced file up front (one error listing all missing ones).
         view_cache_mb: keep up to this many MiB of decoded, resized views in each loading process
             (:class:`~superdepth.data.view_cache.ViewCache`; 0: decode every time). Identical samples either way.
+        resized_cache: read views from this cache of images pre-resized to ``width x height`` (``data.resized_cache``,
+            :class:`~superdepth.data.resized_cache.ResizedImageCache`) instead of decoding the full-size files;
+            ``None``: decode. Identical samples either way.
     """
 
     def __init__(
@@ -203,6 +225,7 @@ class StereoFrameDataset(Dataset):
         flip_mode: str = "swap",
         validate: bool = True,
         view_cache_mb: float = 0,
+        resized_cache: ResizedViews | None = None,
     ):
         if edge_policy not in EDGE_POLICIES:
             raise ValueError(f"edge_policy must be one of {EDGE_POLICIES}, got {edge_policy!r}")
@@ -216,6 +239,11 @@ class StereoFrameDataset(Dataset):
             raise ValueError(f"flip_mode must be one of {FLIP_MODES}, got {flip_mode!r}")
         if poses not in (True, False, "auto"):
             raise ValueError(f"poses must be True, False or 'auto', got {poses!r}")
+        if resized_cache is not None and (resized_cache.width, resized_cache.height) != (width, height):
+            raise ValueError(
+                f"resized_cache holds {resized_cache.width}x{resized_cache.height} views, the dataset loads "
+                f"{width}x{height}"
+            )
         offsets = tuple(int(o) for o in context_offsets)
         if 0 in offsets:
             raise ValueError(f"context_offsets must not contain 0 (the target itself), got {offsets}")
@@ -230,6 +258,7 @@ class StereoFrameDataset(Dataset):
         self.vel_depth = bool(vel_depth)
         self._cache = DirectoryCache()
         self._views = ViewCache(view_cache_mb, key="data.view_cache_mb")
+        self._resized = resized_cache
         # K at the training size by (folder, camera, the raw K it was scaled from): the partner view is loaded
         # with the target's K_raw, whose scaled K must not be served to that camera as a target.
         self._scaled_K: dict[tuple[str, int, bytes], torch.Tensor] = {}
@@ -309,6 +338,18 @@ class StereoFrameDataset(Dataset):
             files += self.layout.gt_files(entry.folder, camera, entry.frame, self.gt_source)
         return files
 
+    def image_files(self) -> list[Path]:
+        """Every image file the samples read (targets, partners, context frames and, where loaded, their partners),
+        each once, sorted: what a cache of resized views must hold for this dataset."""
+        files = set()
+        for sample in self.samples:
+            folder, camera = sample.entry.folder, sample.entry.camera
+            cameras = (camera, 5 - camera)
+            files.update(self._image_path(folder, c, sample.entry.frame) for c in cameras)
+            for frame in sample.context_frames:
+                files.update(self._image_path(folder, c, frame) for c in cameras[: 2 if self.context_stereo else 1])
+        return sorted(files)
+
     def validate(self) -> None:
         """Check the files up front: every referenced file exists, and each folder's calibration (and poses) read.
 
@@ -354,17 +395,24 @@ class StereoFrameDataset(Dataset):
         view, K = self._views.get(key), self._scaled_K.get(K_key)
         if view is None or K is None:
             path = self._image_path(folder, camera, frame)
-            image = read_rgb_image(path)
+            if self._resized is not None:
+                # The cache records each source's decoded size, so the check below holds for cached views too.
+                view, size = self._resized.load(path)
+            else:
+                image = read_rgb_image(path)
+                size = image.size
             expected, source = self.layout.image_size(folder, camera)
-            if image.size != expected:
+            if size != expected:
                 # A rectified calibration holds at its own image size only: scaling K from that size to the training
                 # size would give this image a wrong focal length (an 80x24 image in a 160x48 drive: twice the focal).
                 raise DataError(
-                    f"{path}: image is {image.width}x{image.height} px, but {source} is "
+                    f"{path}: image is {size[0]}x{size[1]} px, but {source} is "
                     f"{expected[0]}x{expected[1]} px; "
                     "every image of a drive must have its calibration's size"
                 )
-            view, K = resize_view(image, K_raw, self.width, self.height)
+            if self._resized is None:
+                view = resize_to_uint8(image, self.width, self.height)
+            K = resized_intrinsics(K_raw, expected, self.width, self.height)
             self._views.put(key, view)
             self._scaled_K[K_key] = K
         return uint8_to_float(view), K.clone()
