@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from superdepth.geometry.pose import invert_pose, pose_vec_to_matrix
+from superdepth.geometry.warp import stereo_warp
 from superdepth.losses import (
     MultiViewLoss,
     StereoLoss,
@@ -16,6 +17,9 @@ from superdepth.losses import (
     photometric_error,
     ssim,
 )
+from superdepth.losses.objectives import _resize_image
+from superdepth.losses.photometric import local_moments
+from superdepth.losses.regularizers import edge_weights
 
 HEIGHT, WIDTH = 16, 32
 C1, C2 = 0.01**2, 0.03**2
@@ -475,3 +479,66 @@ def test_multi_view_gradient_pulls_towards_the_true_motion_like_a_footprint_mask
             f"at error {error:+.4f} the pull {pull:+.4g} is under half the footprint-masked warp's "
             f"{reference_pull:+.4g}"
         )
+
+
+def _stereo_loss_level_by_level(loss: StereoLoss, levels, target, source) -> torch.Tensor:
+    """Eq. 3 with every level computing its own target moments and edge weights (the loss before sharing)."""
+    total = target.new_zeros(())
+    for index, disparity in enumerate(levels):
+        warp_disparity, warp_source = loss._aligned(disparity, source)
+        size = tuple(disparity.shape[-2:])
+        warp_target = target if loss.full_resolution else _resize_image(target, size)
+        reconstruction = stereo_warp(warp_source, warp_disparity)
+        photometric = photometric_error(warp_target, reconstruction, loss.alpha).mean()
+        smoothness_image = _resize_image(target, size)
+        smoothness = edge_aware_smoothness(disparity, smoothness_image)
+        total = total + photometric + loss.smoothness_weight * smoothness / 2**index
+        total = total + loss.occlusion_weight * occlusion_regularization(disparity)
+    return total / len(levels)
+
+
+@pytest.mark.parametrize("sizes, full_resolution", [("full", False), ("native", True), ("native", False)])
+def test_sharing_the_target_terms_across_levels_changes_no_value_and_no_gradient(sizes, full_resolution) -> None:
+    torch.manual_seed(0)
+    target, source = torch.rand(2, 3, 32, 64, dtype=torch.float64), torch.rand(2, 3, 32, 64, dtype=torch.float64)
+    shapes = [(32, 64)] * 4 if sizes == "full" else [(32 // 2**i, 64 // 2**i) for i in range(4)]
+    levels = [(0.02 + 0.05 * torch.rand(2, 1, h, w, dtype=torch.float64)).requires_grad_() for h, w in shapes]
+    loss_fn = StereoLoss(full_resolution=full_resolution)
+    shared, _ = loss_fn(levels, target, source)
+    shared_grads = torch.autograd.grad(shared, levels)
+    separate = _stereo_loss_level_by_level(loss_fn, levels, target, source)
+    separate_grads = torch.autograd.grad(separate, levels)
+    torch.testing.assert_close(shared, separate, rtol=1e-14, atol=0)
+    for a, b in zip(shared_grads, separate_grads):
+        torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-18)
+
+
+def test_precomputed_moments_and_edge_weights_are_what_the_functions_compute() -> None:
+    x, y = torch.rand(1, 3, 8, 9), torch.rand(1, 3, 8, 9)
+    assert torch.equal(ssim(x, y, local_moments(x)), ssim(x, y))
+    disparity = torch.rand(1, 1, 8, 9)
+    assert torch.equal(
+        edge_aware_smoothness(disparity, x, weights=edge_weights(x)), edge_aware_smoothness(disparity, x)
+    )
+
+
+def test_the_shared_target_terms_are_computed_once_for_four_full_resolution_levels() -> None:
+    from torch.autograd.graph import saved_tensors_hooks
+
+    target, source = torch.rand(2, 3, 32, 64), torch.rand(2, 3, 32, 64)
+    levels = [(0.02 + 0.05 * torch.rand(2, 1, 32, 64)).requires_grad_() for _ in range(4)]
+
+    def saved_elements(compute) -> int:
+        """Elements the backward pass keeps alive: each saved storage once, however many ops save it."""
+        storages = {}
+        with saved_tensors_hooks(
+            lambda t: storages.setdefault(t.untyped_storage().data_ptr(), t.numel()) and t, lambda t: t
+        ):
+            compute()
+        return sum(storages.values())
+
+    shared = saved_elements(lambda: StereoLoss()(levels, target, source))
+    separate = saved_elements(lambda: _stereo_loss_level_by_level(StereoLoss(), levels, target, source))
+    # Kept once instead of four times: the target's local mean (2, 3, 32, 64; its variance enters a sum, which saves
+    # nothing) and its two edge-weight maps (2, 1, 32, 63) and (2, 1, 31, 64).
+    assert separate - shared == 3 * (2 * 3 * 32 * 64 + 2 * 32 * 63 + 2 * 31 * 64)

@@ -10,8 +10,8 @@ from torch import Tensor, nn
 
 from superdepth.checks import check_image, check_number, check_same_shape, check_shape
 from superdepth.geometry.warp import STEREO_DIRECTIONS, stereo_warp, view_warp
-from superdepth.losses.photometric import photometric_error
-from superdepth.losses.regularizers import edge_aware_smoothness, occlusion_regularization
+from superdepth.losses.photometric import local_moments, photometric_error
+from superdepth.losses.regularizers import edge_aware_smoothness, edge_weights, occlusion_regularization
 
 MULTI_VIEW_REDUCTIONS = ("mean", "min")
 
@@ -191,13 +191,26 @@ class StereoLoss(nn.Module):
         photometric_sum = target.new_zeros(())
         smoothness_sum = target.new_zeros(())
         occlusion_sum = target.new_zeros(())
+        # What depends on the target image alone (its SSIM moments, its edge weights) is computed once per size:
+        # every level of the sub-pixel decoder, and every level with full_resolution, compares at the same size.
+        # Sharing a node changes no value and no gradient (autograd adds the uses up); it saves compute and memory.
+        moments: dict[tuple[int, int], tuple[Tensor, Tensor] | None] = {}
+        weights: dict[tuple[int, int], tuple[Tensor, Tensor]] = {}
         for index, disparity in enumerate(levels):
             warp_disparity, warp_source = self._aligned(disparity, source)
             warp_target = target if self.full_resolution else _resize_image(target, tuple(disparity.shape[-2:]))
             reconstruction = stereo_warp(warp_source, warp_disparity, direction=self.direction)
-            photometric = photometric_error(warp_target, reconstruction, self.alpha).mean()
-            smoothness_image = _resize_image(target, (disparity.shape[-2], disparity.shape[-1]))
-            smoothness = edge_aware_smoothness(disparity, smoothness_image, self.smoothness_mean_normalize)
+            size = (warp_target.shape[-2], warp_target.shape[-1])
+            if size not in moments:
+                moments[size] = local_moments(warp_target) if self.alpha > 0 and min(size) >= 2 else None
+            photometric = photometric_error(warp_target, reconstruction, self.alpha, moments[size]).mean()
+            level_size = (disparity.shape[-2], disparity.shape[-1])
+            smoothness_image = _resize_image(target, level_size)
+            if level_size not in weights:
+                weights[level_size] = edge_weights(smoothness_image)
+            smoothness = edge_aware_smoothness(
+                disparity, smoothness_image, self.smoothness_mean_normalize, weights=weights[level_size]
+            )
             occlusion = occlusion_regularization(disparity)
 
             photometric_sum = photometric_sum + photometric

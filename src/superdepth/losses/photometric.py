@@ -31,7 +31,17 @@ def _local_mean(image: Tensor) -> Tensor:
     return (rows[..., :-2] + rows[..., 1:-1] + rows[..., 2:]) / 9.0
 
 
-def ssim(x: Tensor, y: Tensor) -> Tensor:
+def local_moments(x: Tensor) -> tuple[Tensor, Tensor]:
+    """SSIM's moments of one image: the 3x3 local mean and variance, each (B, C, H, W).
+
+    An image compared with several reconstructions (the target of every full-resolution pyramid level) needs
+    them once: :func:`ssim` and :func:`photometric_error` take them as ``x_moments`` / ``target_moments``.
+    """
+    mu_x = _local_mean(x)
+    return mu_x, _local_mean(x * x) - mu_x * mu_x
+
+
+def ssim(x: Tensor, y: Tensor, x_moments: tuple[Tensor, Tensor] | None = None) -> Tensor:
     """Structural similarity map of two images on 3x3 windows.
 
     Local moments are 3x3 box averages over a reflection-padded image (Godard et al. 2017, monodepth2),
@@ -41,6 +51,7 @@ def ssim(x: Tensor, y: Tensor) -> Tensor:
     Args:
         x: (B, C, H, W) image, values in [0, 1]; H, W >= 2 (reflection padding needs a neighbour).
         y: (B, C, H, W) image of the same shape.
+        x_moments: ``local_moments(x)`` when already computed (the same values, computed once).
 
     Returns:
         (B, C, H, W) SSIM per pixel and channel, in [-1, 1]; not clipped.
@@ -50,9 +61,8 @@ def ssim(x: Tensor, y: Tensor) -> Tensor:
     _check_image_pair(x, y, ("x", "y"))
     if x.shape[-2] < 2 or x.shape[-1] < 2:
         raise ValueError(f"ssim needs images of at least 2x2 pixels for reflection padding, got {tuple(x.shape)}")
-    mu_x = _local_mean(x)
+    mu_x, sigma_x = local_moments(x) if x_moments is None else x_moments
     mu_y = _local_mean(y)
-    sigma_x = _local_mean(x * x) - mu_x * mu_x
     sigma_y = _local_mean(y * y) - mu_y * mu_y
     sigma_xy = _local_mean(x * y) - mu_x * mu_y
     numerator = (2.0 * mu_x * mu_y + SSIM_C1) * (2.0 * sigma_xy + SSIM_C2)
@@ -60,7 +70,9 @@ def ssim(x: Tensor, y: Tensor) -> Tensor:
     return numerator / denominator
 
 
-def photometric_error(target: Tensor, reconstruction: Tensor, alpha: float) -> Tensor:
+def photometric_error(
+    target: Tensor, reconstruction: Tensor, alpha: float, target_moments: tuple[Tensor, Tensor] | None = None
+) -> Tensor:
     """Per-pixel appearance error ``alpha * clip((1 - SSIM) / 2, 0, 1) + (1 - alpha) * |target - reconstruction|``.
 
     This is L_p of Eq. 4 (``alpha = alpha_1 = 0.85``) and L_pm of Eq. 8 (``alpha = alpha_2 = 0.05``) before
@@ -70,6 +82,7 @@ def photometric_error(target: Tensor, reconstruction: Tensor, alpha: float) -> T
         target: (B, C, H, W) image I_t, values in [0, 1].
         reconstruction: (B, C, H, W) synthesised target I_t_hat.
         alpha: weight of the SSIM term, in [0, 1].
+        target_moments: ``local_moments(target)`` when already computed.
 
     Returns:
         (B, 1, H, W) error per pixel, averaged over the C channels.
@@ -83,5 +96,7 @@ def photometric_error(target: Tensor, reconstruction: Tensor, alpha: float) -> T
     if alpha == 0.0:
         # Skips SSIM entirely, which also lets alpha = 0 work on images smaller than 2x2.
         return l1
-    dissimilarity = ((1.0 - ssim(target, reconstruction)) / 2.0).clamp(0.0, 1.0).mean(dim=1, keepdim=True)
+    dissimilarity = (
+        ((1.0 - ssim(target, reconstruction, target_moments)) / 2.0).clamp(0.0, 1.0).mean(dim=1, keepdim=True)
+    )
     return alpha * dissimilarity + (1.0 - alpha) * l1

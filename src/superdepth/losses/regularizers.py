@@ -11,7 +11,17 @@ def _check_disparity(disparity: Tensor) -> None:
     check_image(disparity, "disparity", channels=1)
 
 
-def edge_aware_smoothness(disparity: Tensor, image: Tensor, mean_normalize: bool = False) -> Tensor:
+def edge_weights(image: Tensor) -> tuple[Tensor, Tensor]:
+    """The image's factors of Eq. 5, ``exp(-|dx I|)`` (B, 1, H, W - 1) and ``exp(-|dy I|)`` (B, 1, H - 1, W), the
+    gradient averaged over channels: computed once for an image that weights several disparity levels."""
+    image_dx = (image[..., :, :-1] - image[..., :, 1:]).abs().mean(dim=1, keepdim=True)
+    image_dy = (image[..., :-1, :] - image[..., 1:, :]).abs().mean(dim=1, keepdim=True)
+    return (-image_dx).exp(), (-image_dy).exp()
+
+
+def edge_aware_smoothness(
+    disparity: Tensor, image: Tensor, mean_normalize: bool = False, weights: tuple[Tensor, Tensor] | None = None
+) -> Tensor:
     """Edge-aware smoothness ``|dx d| exp(-|dx I|) + |dy d| exp(-|dy I|)`` (Eq. 5), averaged.
 
     Gradients are forward differences between neighbouring pixels, so the x term has W - 1 columns and the
@@ -24,6 +34,7 @@ def edge_aware_smoothness(disparity: Tensor, image: Tensor, mean_normalize: bool
         image: (B, C, H, W) image at the disparity's resolution, values in [0, 1].
         mean_normalize: divide each disparity map by its spatial mean first (monodepth2), which makes the term
             invariant to the disparity's scale. Off by default: the paper uses the plain disparity.
+        weights: ``edge_weights(image)`` when already computed.
 
     Returns:
         Scalar tensor.
@@ -43,9 +54,8 @@ def edge_aware_smoothness(disparity: Tensor, image: Tensor, mean_normalize: bool
 
     disparity_dx = (disparity[..., :, :-1] - disparity[..., :, 1:]).abs()
     disparity_dy = (disparity[..., :-1, :] - disparity[..., 1:, :]).abs()
-    image_dx = (image[..., :, :-1] - image[..., :, 1:]).abs().mean(dim=1, keepdim=True)
-    image_dy = (image[..., :-1, :] - image[..., 1:, :]).abs().mean(dim=1, keepdim=True)
-    return (disparity_dx * (-image_dx).exp()).mean() + (disparity_dy * (-image_dy).exp()).mean()
+    weight_x, weight_y = edge_weights(image) if weights is None else weights
+    return (disparity_dx * weight_x).mean() + (disparity_dy * weight_y).mean()
 
 
 def occlusion_regularization(disparity: Tensor) -> Tensor:
