@@ -45,6 +45,12 @@ max_frames: null
 # Also encode each video's colour-mapped disparity as <output_dir>/<clip>_disp.mp4 (h264, else mpeg4) at the
 # source frame rate / every_n_frames. Per-frame colour ranges flicker; set disp_range for a steady video.
 video_out: false
+# "32": float32 inference; "bf16": bfloat16 autocast, about twice as fast on CPUs with bf16 units and recent GPUs
+# (maps within 1 % of float32; docs/prediction_and_export.md).
+precision: "32"
+# torch.compile the depth net (inductor): each new input size compiles once (minutes on a small CPU), then runs
+# faster; eager with a warning where no C++ compiler (CPU) or triton (CUDA) is present.
+compile: false
 # Godard's test-time flip post-processing (a no-op for a model trained with flip augmentation).
 post_process: false
 # Show progress (inputs and video frames) on the console.

@@ -65,6 +65,35 @@ def test_every_input_form_gives_the_same_map_at_the_input_size(model, photo):
     np.testing.assert_allclose(model.depth(tensor)[0, 0].numpy(), from_path, rtol=1e-5)
 
 
+def test_bf16_inference_is_within_one_percent_of_float32(checkpoint, photo):
+    _, rgb = photo
+    full = superdepth.load(checkpoint, device="cpu").disparity(rgb)
+    fast = superdepth.load(checkpoint, device="cpu", precision="bf16").disparity(rgb)
+    assert fast.dtype == np.float32 and fast.shape == full.shape
+    relative = np.abs(fast - full) / full
+    assert float(np.median(relative)) < 0.01 and not np.array_equal(fast, full)  # bf16 did run
+
+
+def test_compiled_inference_predicts_what_eager_inference_predicts(checkpoint, photo, monkeypatch):
+    from superdepth import compilation, inference
+
+    _, rgb = photo
+    eager = superdepth.load(checkpoint, device="cpu").disparity(rgb)
+    # aot_eager: the captured graph on the eager kernels (seconds, not inductor's minutes of code generation).
+    monkeypatch.setattr(
+        inference, "compile_modules", lambda m, d, key: compilation.compile_modules(m, d, key, backend="aot_eager")
+    )
+    compiled = superdepth.load(checkpoint, device="cpu", compile=True)
+    assert compiled.compiled and compiled.module.depth_net._compiled_call_impl is not None
+    np.testing.assert_array_equal(compiled.disparity(rgb), eager)
+
+
+@pytest.mark.parametrize("bad", [{"precision": "16"}, {"compile": "yes"}])
+def test_bad_speed_options_are_refused_by_name(checkpoint, bad):
+    with pytest.raises(ConfigError, match=next(iter(bad))):
+        superdepth.load(checkpoint, device="cpu", **bad)
+
+
 def test_depth_is_focal_times_baseline_over_disparity(model, photo):
     _, rgb = photo
     disparity = model.disparity(rgb)

@@ -156,6 +156,7 @@ def test_same_stem_side_by_side_is_refused_before_anything_is_written(checkpoint
         pytest.param(["every_n_frames=0"], "every_n_frames=0", id="every-n-frames-zero"),
         pytest.param(["max_frames=-3"], "max_frames=-3", id="max-frames-negative"),
         pytest.param(["disp_range=[0.3,0.1]"], "disp_range=", id="disp-range-reversed"),
+        pytest.param(["precision=16"], "precision=16", id="precision-unknown"),
     ],
 )
 def test_user_errors_are_one_line_and_create_nothing(checkpoint, same_stems, tmp_path, overrides, key):

@@ -24,6 +24,12 @@ How the network sees the image (``resize``):
 Disparity is a fraction of the width, so ``depth = fx * baseline / (disparity * W)`` at any size: ``fx`` from
 ``K`` (pixels at the input's size) or from the training calibration (``fx / W`` recorded in the weights),
 ``baseline`` (metres) given or recorded. Runs under ``torch.no_grad`` with the module in eval mode.
+
+Speed (``precision``, ``compile``): ``precision="bf16"`` runs the network under bfloat16 autocast (the disparity
+branches still give float32; the maps differ from float32 inference by well under 1 %, tested), about twice as
+fast on CPUs with bf16 units and on recent GPUs; ``compile=True`` compiles the depth net with ``torch.compile`` at
+the first call of each input size (eager, with a warning, where no compiler is present). The measured latencies:
+docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -41,24 +47,41 @@ from PIL import Image
 
 from superdepth.checkpoint import resolve_device
 from superdepth.checks import check_image
+from superdepth.compilation import compile_modules
 from superdepth.errors import ConfigError
 from superdepth.model_files import load_model
 
-__all__ = ["RESIZE_MODES", "DepthPredictor", "calibration_at", "disparity_to_metric_depth", "load", "read_calibration"]
+__all__ = [
+    "PRECISIONS",
+    "RESIZE_MODES",
+    "DepthPredictor",
+    "calibration_at",
+    "disparity_to_metric_depth",
+    "load",
+    "read_calibration",
+]
 
 RESIZE_MODES = ("stretch", "native")
+PRECISIONS = ("32", "bf16")
 # DispNet's encoder halves the size five times.
 _SIZE_MULTIPLE = 32
 
 
 def load(
-    path: str | Path, device: str | torch.device | None = None, resize: str = "stretch", post_process: bool = False
+    path: str | Path,
+    device: str | torch.device | None = None,
+    resize: str = "stretch",
+    post_process: bool = False,
+    precision: str = "32",
+    compile: bool = False,
 ) -> DepthPredictor:
     """A :class:`DepthPredictor` for a checkpoint (``.ckpt``) or a weights file (``.safetensors``), read as data
     only; on ``device`` (``None``: cuda when available, else cpu)."""
     device = resolve_device(None if device is None else str(device))
     module, run_cfg = load_model(path, map_location=device)
-    return DepthPredictor(module, run_cfg, device=device, resize=resize, post_process=post_process)
+    return DepthPredictor(
+        module, run_cfg, device=device, resize=resize, post_process=post_process, precision=precision, compile=compile
+    )
 
 
 class DepthPredictor:
@@ -77,10 +100,18 @@ class DepthPredictor:
         device: str | torch.device = "cpu",
         resize: str = "stretch",
         post_process: bool = False,
+        precision: str = "32",
+        compile: bool = False,
     ) -> None:
         if resize not in RESIZE_MODES:
             raise ConfigError(f"resize={resize!r}: choose one of {', '.join(RESIZE_MODES)}")
+        precision = str(precision)
+        if precision not in PRECISIONS:
+            raise ConfigError(f"precision={precision!r}: choose one of {', '.join(PRECISIONS)}")
+        if not isinstance(compile, bool):
+            raise ConfigError(f"compile={compile!r}: must be true or false")
         self.module = module.eval()
+        self.precision = precision
         self.module.eval_post_process = bool(post_process)
         self.device = torch.device(device)
         self.resize = resize
@@ -89,10 +120,12 @@ class DepthPredictor:
         self.focal_over_width, self.baseline = focal_over_width, baseline
         intrinsics = getattr(module, "intrinsics", None)
         self._intrinsics = None if intrinsics is None or not bool(intrinsics.any()) else intrinsics.cpu().tolist()
+        self.compiled = compile and compile_modules([self.module.depth_net], self.device.type, key="compile")
 
     def __repr__(self) -> str:
         return (
             f"DepthPredictor({self.width}x{self.height}, resize={self.resize!r}, device={self.device}, "
+            f"precision={self.precision!r}, "
             f"fx/W={self.focal_over_width:.4f}, baseline={self.baseline:.4f} m)"
         )
 
@@ -166,7 +199,8 @@ class DepthPredictor:
 
     def _disparities(self, images: list[torch.Tensor]) -> list[torch.Tensor]:
         """Disparity (1, 1, H_i, W_i) of each image (1, 3, H_i, W_i), float32 on the CPU."""
-        with torch.no_grad():
+        autocast = torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16")
+        with torch.no_grad(), autocast:
             if self.resize == "stretch":
                 network_input = torch.cat([_resize(image.float().cpu(), self.height, self.width) for image in images])
                 disparity = self.module.predict_disparity(network_input.to(self.device)).float().cpu()

@@ -62,7 +62,7 @@ from rich.progress import Progress
 from superdepth import viz
 from superdepth.checkpoint import resolve_device
 from superdepth.errors import ConfigError, DataError
-from superdepth.inference import RESIZE_MODES, DepthPredictor, disparity_to_metric_depth, read_calibration
+from superdepth.inference import PRECISIONS, RESIZE_MODES, DepthPredictor, disparity_to_metric_depth, read_calibration
 from superdepth.io.ply import write_ply
 from superdepth.io.video import (
     VIDEO_SUFFIXES,
@@ -193,6 +193,8 @@ def _check_config(cfg: DictConfig) -> dict[Path, Path]:
     _check_frame_selection(cfg.every_n_frames, cfg.max_frames)
     if cfg.resize not in RESIZE_MODES:
         raise ConfigError(f"resize={cfg.resize}: choose one of {', '.join(RESIZE_MODES)}")
+    if str(cfg.precision) not in PRECISIONS:
+        raise ConfigError(f"precision={cfg.precision}: choose one of {', '.join(PRECISIONS)}")
     if cfg.get("calib") is not None:
         given = [key for key in ("focal_px", "baseline_m", "principal_point") if cfg.get(key) is not None]
         if given:
@@ -422,7 +424,15 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
     every_n_frames, max_frames = cfg.every_n_frames, cfg.max_frames
     device = resolve_device(cfg.device)
     module, run_cfg = load_model(cfg.checkpoint, map_location=device)
-    predictor = DepthPredictor(module, run_cfg, device=device, resize=cfg.resize, post_process=bool(cfg.post_process))
+    predictor = DepthPredictor(
+        module,
+        run_cfg,
+        device=device,
+        resize=cfg.resize,
+        post_process=bool(cfg.post_process),
+        precision=str(cfg.precision),
+        compile=bool(cfg.compile),
+    )
     calibration = read_calibration(cfg.calib) if cfg.get("calib") is not None else None
     baseline = float(cfg.baseline_m) if cfg.baseline_m is not None else predictor.baseline
     if calibration is not None:
