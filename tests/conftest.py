@@ -34,6 +34,17 @@ def tiny_world(tmp_path_factory) -> Path:
     )
 
 
+@pytest.fixture(scope="session")
+def one_step_checkpoint(tmp_path_factory) -> Path:
+    """The ``last.ckpt`` of a one-step run of a slim model at 128x64 on a tiny world (``helpers.runs``), trained
+    once per session for every test that only reads a real checkpoint. Read-only: a test that writes to it fails."""
+    from helpers.runs import train_one_step  # trains with Lightning: only when a test asks for a checkpoint
+
+    path = train_one_step(tmp_path_factory.mktemp("one_step"))
+    path.chmod(0o444)
+    return path
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Tests marked ``gpu`` need CUDA: skipped, with the reason, where there is none. Tests marked ``inductor``
     compile with torch.compile for minutes: they run when asked for (``make test-compile``: ``-m inductor``)."""

@@ -24,14 +24,13 @@ from helpers.runs import (
     PAYLOAD_PLACES,
     code_payload,
     tiny_world_overrides,
-    train_one_step,
     write_config_payload_checkpoint,
 )
 
 
 @pytest.fixture(scope="module")
-def real_checkpoint(tmp_path_factory) -> Path:
-    return train_one_step(tmp_path_factory.mktemp("trust"))
+def real_checkpoint(one_step_checkpoint) -> Path:
+    return one_step_checkpoint
 
 
 def _compose(config: str, overrides: list[str]):

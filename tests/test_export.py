@@ -14,12 +14,12 @@ from superdepth.checkpoint import CheckpointError, load_module
 from superdepth.config import CONF_DIR
 from superdepth.networks.flip import blend_flipped
 
-from helpers.runs import train_one_step, write_tampered_checkpoint
+from helpers.runs import write_tampered_checkpoint
 
 
 @pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory) -> Path:
-    return train_one_step(tmp_path_factory.mktemp("export"))
+def checkpoint(one_step_checkpoint) -> Path:
+    return one_step_checkpoint
 
 
 def export_cfg(checkpoint: Path, output_dir: Path, *extra: str):

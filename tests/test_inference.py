@@ -23,14 +23,12 @@ from superdepth.io.ply import write_ply
 from superdepth.system import SuperDepthModule
 from superdepth.weights import is_weights_file, read_weights, write_weights
 
-from helpers.runs import train_one_step
-
 ODD_SIZE = (477, 720)  # height, width: neither a multiple of 32 nor the network's aspect ratio
 
 
 @pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory) -> Path:
-    return train_one_step(tmp_path_factory.mktemp("inference"))
+def checkpoint(one_step_checkpoint) -> Path:
+    return one_step_checkpoint
 
 
 @pytest.fixture(scope="module")

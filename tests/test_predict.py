@@ -14,12 +14,12 @@ from PIL import Image
 from superdepth.io.video import VideoDecodeError, VideoReader
 from superdepth.predict import predict
 
-from helpers.runs import train_one_step, write_tampered_checkpoint
+from helpers.runs import write_tampered_checkpoint
 
 
 @pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory) -> Path:
-    return train_one_step(tmp_path_factory.mktemp("predict"))
+def checkpoint(one_step_checkpoint) -> Path:
+    return one_step_checkpoint
 
 
 @pytest.fixture(scope="module")
