@@ -412,6 +412,55 @@ def test_lidar_rects_and_cast_equal_the_plain_z_buffer():
             assert same(t, expected[0]) and same(ids, expected[1])
 
 
+def test_cast_with_shared_rays_equals_a_cast_with_its_own():
+    """A stereo pair's casts share one raycast.Rays (the per-ray terms of their common directions): each
+    cast equals one that builds its own, the later ones finding the lazily computed terms already there."""
+    rng = np.random.default_rng(30)
+    rig, world_from_cam, _ = _camera_setup(rng)
+    prims = random_prims(rng, 120, world_from_cam[:3, 3] + [15.0, 0.0, 0.0], 16.0)
+    directions = raycast.rotate(rig.camera_rays(), world_from_cam[:3, :3])
+    shared = raycast.Rays(directions)
+    for offset in (0.0, -0.54, 0.31):  # along the camera x axis, as the right camera sits
+        pose = world_from_cam.copy()
+        pose[:3, 3] += offset * pose[:3, 0]
+        rects, z_min, visible = raycast.camera_rects(
+            prims, pose, rig.K, rig.width, rig.height, render.NEAR_M, render.MAX_DEPTH_M
+        )
+        args = (prims, pose[:3, 3], directions, rects, z_min, visible, render.MAX_DEPTH_M, 500.0)
+        t, ids = raycast.cast(*args, rays=shared)
+        t_own, ids_own = raycast.cast(*args)
+        assert same(t, t_own) and same(ids, ids_own)
+        assert (ids >= 0).mean() > 0.2
+    with pytest.raises(ValueError, match="rays are of directions"):
+        raycast.cast(*args, rays=raycast.Rays(directions[:-1]))
+
+
+def test_row_helpers_equal_numpy_reductions():
+    """render's 3-column |dot| and norm are numpy's axis-1 reductions bit for bit (zeros of either sign,
+    infinities, NaN, subnormals, any row count), and a view's rays are the plain computation's."""
+    rng = np.random.default_rng(31)
+    specials = np.array([0.0, -0.0, np.inf, -np.inf, np.nan, -np.nan, 5e-324, -1e-310, 1e308, -1e308])
+    edge_rows = np.array([[-0.0, -0.0, -0.0], [0.0, -0.0, -0.0], [np.inf, -np.inf, 1.0], [np.nan, 1.0, -np.nan]])
+    for m in [*range(0, 40), 1000, 16384, 16387]:
+        a = rng.normal(size=(m, 3)) * 10.0 ** rng.uniform(-8, 8, (m, 3))
+        b = rng.normal(size=(m, 3)) * 10.0 ** rng.uniform(-8, 8, (m, 3))
+        for x in (a, b):
+            pick = rng.random((m, 3)) < 0.1
+            x[pick] = rng.choice(specials, int(pick.sum()))
+        if m >= len(edge_rows):
+            a[: len(edge_rows)] = edge_rows
+            b[: len(edge_rows)] = 1.0
+        with np.errstate(invalid="ignore", over="ignore", under="ignore"):
+            assert same(render._abs_row_dot3(a, b), np.abs(np.sum(a * b, axis=1)))
+            assert same(render._row_norm3(a), np.linalg.norm(a, axis=1))
+    rig = make_rig(96, 32)
+    rotation = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    view = render._View.of(rig, rotation)
+    flat = raycast.rotate(rig.camera_rays(), rotation).reshape(-1, 3)
+    length = np.linalg.norm(flat, axis=1, keepdims=True)
+    assert same(view.flat, flat) and same(view.length, length[:, 0]) and same(view.unit, flat / length)
+
+
 def test_materials_equal_reference():
     rng = np.random.default_rng(3)
     n = 6000

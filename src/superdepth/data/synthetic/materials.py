@@ -60,7 +60,7 @@ def asphalt(points: np.ndarray, footprint: np.ndarray, salt: int) -> np.ndarray:
             x[shown], y[shown], salt + 2, scale=1.5, octaves=3, footprint=footprint[shown]
         )
         albedo[shown] = grey[shown] + paint[shown] * visible_paint[shown] * (wear - grey[shown])
-    return np.repeat(albedo[:, None], 3, axis=1) * np.array([1.0, 1.0, 1.04])
+    return albedo[:, None] * np.array([1.0, 1.0, 1.04])  # each row's grey times the tint (no repeated copy first)
 
 
 def _sidewalk(points, normals, params, footprint):

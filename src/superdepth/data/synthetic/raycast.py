@@ -302,13 +302,20 @@ def _lidar_rows(
     return np.where(bounded, row0, 0).astype(np.int64), np.where(bounded, row1, n_rows).astype(np.int64)
 
 
-class _Rays:
-    """Per-cast ray data as contiguous (h, w) planes, and per-ray terms shared by all primitives."""
+class Rays:
+    """Per-cast ray data as contiguous (h, w) planes, and per-ray terms shared by all primitives.
+
+    Everything here is a function of the directions alone, so casts of one ray grid from several origins
+    (a rectified stereo pair) can share one Rays (cast's `rays`): the same arrays, so the same hits.
+    """
 
     def __init__(self, directions: np.ndarray) -> None:
+        self.shape = directions.shape
         inv_d = safe_inverse(directions)
         self.d = [np.ascontiguousarray(directions[..., k]) for k in range(3)]
         self.inv = [np.ascontiguousarray(inv_d[..., k]) for k in range(3)]
+        for plane in self.d + self.inv:
+            plane.setflags(write=False)  # shared between casts: never written
         self.flat_d = [d.reshape(-1) for d in self.d]
         self.flat_inv = [inv.reshape(-1) for inv in self.inv]
         self._square = [None, None, None]
@@ -335,7 +342,7 @@ class _Rays:
         return self._a_cylinder[axis]
 
 
-def _box_closer(lo, hi, origin, rays: _Rays, window, t_view: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _box_closer(lo, hi, origin, rays: Rays, window, t_view: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """intersect() of a box, fused with the depth test: (mask of rays where the box is hit closer
     than t_view, hit t). Same arithmetic as intersect, so the same t bit for bit."""
     t_near = t_far = None
@@ -369,7 +376,7 @@ def _rect_pixels(rects: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray,
     return pixels, owner, starts
 
 
-def _sphere_t(prims: Primitives, index: np.ndarray, origin, rays: _Rays, pixels, owner) -> np.ndarray:
+def _sphere_t(prims: Primitives, index: np.ndarray, origin, rays: Rays, pixels, owner) -> np.ndarray:
     """intersect() of spheres `index` (G,) at flat `pixels` (E,) of rays, pixel e on sphere owner[e]."""
     lo, hi = take_rows(prims.lo, index), take_rows(prims.hi, index)
     centre = 0.5 * (lo + hi)
@@ -389,7 +396,7 @@ def _sphere_t(prims: Primitives, index: np.ndarray, origin, rays: _Rays, pixels,
     return np.where((disc >= 0) & (t > _EPS), t, np.inf)
 
 
-def _cylinder_t(prims: Primitives, index: np.ndarray, axis: int, origin, rays: _Rays, pixels, owner) -> np.ndarray:
+def _cylinder_t(prims: Primitives, index: np.ndarray, axis: int, origin, rays: Rays, pixels, owner) -> np.ndarray:
     """intersect() of cylinders `index` (G,), all along `axis`, at flat `pixels` (E,), pixel e on owner[e]."""
     i, j = [k for k in range(3) if k != axis]
     lo, hi = take_rows(prims.lo, index), take_rows(prims.hi, index)
@@ -444,7 +451,7 @@ def _draw_batch(
     rects: np.ndarray,
     bounds: np.ndarray,
     origin: np.ndarray,
-    rays: _Rays,
+    rays: Rays,
     t_buf: np.ndarray,
     ids: np.ndarray,
     rank_of_id: np.ndarray,
@@ -511,10 +518,13 @@ def cast(
     visible: np.ndarray,
     max_t: float,
     ground_max_t: float | None = None,
+    rays: Rays | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """First hits of the ray grid `directions` (h, w, 3) (world) from `origin` (3,).
 
     rects, lower_bounds, visible: from camera_rects or lidar_rects (lower_bounds in units of t).
+    rays: Rays(directions), to share its per-ray terms with other casts of the same directions (built here
+    if None).
     Returns t (h, w) (inf for sky) and ids (h, w) int32: primitive index, GROUND or SKY.
     Primitive hits beyond max_t count as sky, ground hits beyond ground_max_t (default max_t).
     Each primitive's hits are exactly intersect()'s (the same arithmetic, fused with the depth test).
@@ -528,7 +538,10 @@ def cast(
     ground = t_ground < (max_t if ground_max_t is None else ground_max_t)
     t_buf[ground] = t_ground[ground]
     ids[ground] = GROUND
-    rays = _Rays(directions)
+    if rays is None:
+        rays = Rays(directions)
+    elif rays.shape != directions.shape:
+        raise ValueError(f"rays are of directions {rays.shape}, not of these {directions.shape}")
     candidates = np.flatnonzero(visible & (lower_bounds < max_t))
     order = candidates[np.argsort(lower_bounds[candidates], kind="stable")]
     kind = prims.kind[order]

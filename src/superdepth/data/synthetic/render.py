@@ -105,6 +105,25 @@ def _lidar_rays(rig: Rig) -> np.ndarray:
     return _cached_rays(key, rig.lidar_rays)
 
 
+def _abs_row_dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.abs(np.sum(a * b, axis=1)) of (M, 3) arrays, bit for bit: the same products, added left to right as
+    numpy adds three columns (its +0.0 start can only change the sign of a zero, which abs drops), without the
+    per-row cost of numpy's reduction along a short axis (about 20x faster)."""
+    out = a[:, 0] * b[:, 0]
+    out += a[:, 1] * b[:, 1]
+    out += a[:, 2] * b[:, 2]
+    return np.abs(out, out=out)
+
+
+def _row_norm3(a: np.ndarray) -> np.ndarray:
+    """np.linalg.norm(a, axis=1) of a real (M, 3) array, bit for bit: numpy's sqrt of the squares added left to
+    right (squares are never -0.0, so numpy's +0.0 start changes nothing), without its slow short-axis reduction."""
+    square = a * a
+    total = square[:, 0] + square[:, 1]
+    total += square[:, 2]
+    return np.sqrt(total, out=total)
+
+
 def _hit_normals(prims: Primitives, ids: np.ndarray, points: np.ndarray) -> np.ndarray:
     """(M, 3) unit normals at hit points (M, 3): the primitives' for ids >= 0, up for the ground."""
     normals = np.tile(np.array([0.0, 0.0, 1.0]), (ids.size, 1))
@@ -130,7 +149,7 @@ def _shade_hits(
     points = origin + t_hit[:, None] * directions
     normals = _hit_normals(prims, ids, points)
     distance = t_hit * length
-    cosine = np.maximum(np.abs(np.sum(normals * unit, axis=1)), 0.25)
+    cosine = np.maximum(_abs_row_dot3(normals, unit), 0.25)
     footprint = distance / fx / cosine
     albedo = materials.albedo(prims, ids, points, normals, footprint, scene.salt)
     return materials.shade(albedo, normals, scene.sun_direction)
@@ -151,8 +170,8 @@ class _View:
     def of(rig: Rig, rotation: np.ndarray) -> _View:
         directions = raycast.rotate(_camera_rays(rig), rotation)
         flat = directions.reshape(-1, 3)
-        length = np.linalg.norm(flat, axis=1, keepdims=True)
-        return _View(rotation, directions, flat, flat / length, length[:, 0])
+        length = _row_norm3(flat)
+        return _View(rotation, directions, flat, flat / length[:, None], length)
 
 
 def _render_cameras(
@@ -169,6 +188,9 @@ def _render_cameras(
             views.append(_View.of(rig, rotation))
             match = [len(views) - 1]
         view_of.append(match[0])
+    # The ray caster's per-ray terms of each view's directions, shared by its cameras (the same arrays, so
+    # the same hits), and dropped after the casts.
+    rays = [raycast.Rays(view.directions) for view in views]
     casts = []
     for world_from_cam, k in zip(world_from_cams, view_of):
         origin = world_from_cam[:3, 3]
@@ -178,9 +200,10 @@ def _render_cameras(
         # Rays have unit camera z, so the ray parameter t is the camera z (depth) directly. The road is
         # drawn up to the horizon (beyond MAX_DEPTH_M it has no ground truth) so that sky never shows below it.
         t, ids = raycast.cast(
-            prims, origin, views[k].directions, rects, z_min, visible, MAX_DEPTH_M, GROUND_DRAW_DISTANCE_M
+            prims, origin, views[k].directions, rects, z_min, visible, MAX_DEPTH_M, GROUND_DRAW_DISTANCE_M, rays[k]
         )
         casts.append((origin, t.reshape(-1), ids.reshape(-1)))
+    del rays
     # Sky radiance of each view at the pixels that are sky in any of its cameras.
     skies = []
     for k, view in enumerate(views):
