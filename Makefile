@@ -25,7 +25,7 @@ help:
 	@echo "make bench-profile       torch.profiler summary of one setting's training step -> runs/bench/profile.{md,json}"
 	@echo "make time-to-accuracy    train experiment=quick, wall time to val/abs_rel <= 0.25 (ARGS=\"--threshold 0.2 k=v ...\")"
 	@echo "make ablation-table      the paper's Table 1 (4 variants + Godard full-res) -> results/ablation.{md,tex,json}"
-	@echo "                         SEEDS=\"0 1\" (ablation, sweep): every run once per seed, cells mean +- std"
+	@echo "                         SEEDS=\"0 1\" (every table): every run once per seed, cells mean +- std"
 	@echo "make resolution-sweep    the paper's Fig. 3 (metrics vs resolution) -> results/resolution_sweep.{md,tex,json,png}"
 	@echo "make odometry-table      the paper's Table 2 (pose stage and constant-velocity baseline) -> results/odometry.{md,tex,json}"
 	@echo "                         DATA= RES= TRAINER= choose the setting (default: synthetic world, CPU sizes, cpu);"
@@ -94,7 +94,7 @@ resolution-sweep: $(STAMP)
 
 odometry-table: $(STAMP)
 	$(PY) experiments/odometry_table.py $(TABLE_FLAGS) $(if $(STEREO_DATA),--stereo-data $(STEREO_DATA)) \
-		$(if $(POSE_DATA),--pose-data $(POSE_DATA)) $(if $(RES),--resolution $(RES)) $(ARGS)
+		$(if $(POSE_DATA),--pose-data $(POSE_DATA)) $(if $(RES),--resolution $(RES)) $(if $(SEEDS),--seeds $(SEEDS)) $(ARGS)
 
 clean-venv:
 	rm -rf $(VENV)

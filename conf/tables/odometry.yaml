@@ -14,6 +14,9 @@ pose_data: null
 resolution: 256x96
 trainer: cpu
 schedule: auto
+# Train both stages once per seed (seed=S) and report mean ± std; --seeds / SEEDS="0 1" replace it. []: once, with
+# the experiments' own seed.
+seeds: []
 stereo_experiment: paper_sp
 pose_experiment: paper_pose
 runs_dir: runs/tables

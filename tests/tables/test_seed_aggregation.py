@@ -131,3 +131,56 @@ def test_the_sweep_tables_rank_each_model_on_its_own_and_keep_the_spread(tmp_pat
     assert change["Ours-SP"][1]["abs_rel"] == pytest.approx(100 * (0.096 - 0.101) / 0.101)
     assert (tmp_path / "sweep.tex").read_text().count(r"\begin{table}") == 2
     assert (tmp_path / "sweep.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_odometry_table_trains_both_stages_once_per_seed(capsys, tmp_path):
+    from superdepth.tables import odometry_table
+
+    argv = ["--seeds", "0", "1", "--dry-run", "--runs-dir", str(tmp_path), "--no-progress"]
+    assert odometry_table.main(argv) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if "superdepth." in line]
+    trainings = [line for line in lines if "superdepth.train" in line]
+    assert len(lines) == 6 and len(trainings) == 4  # per seed: stereo, pose, evaluation
+    for seed in (0, 1):
+        mine = [line for line in trainings if f" seed={seed}" in line]
+        assert [("experiment=paper_sp" in line, "experiment=paper_pose" in line) for line in mine] == [
+            (True, False),
+            (False, True),
+        ]
+
+
+def test_odometry_rows_over_seeds_are_means_with_spreads(monkeypatch):
+    from superdepth.tables import odometry_table
+
+    def evaluation(t_rel: float) -> dict:
+        scores = {"t_rel": t_rel, "r_rel": t_rel / 10, "ate": 2 * t_rel}
+        return {
+            "sequences": {"13": {"role": "test", "length_m": 1000.0, **scores}},
+            "averages": {
+                "train": {"sequences": [], **scores},
+                "test": {"sequences": ["13"], **scores},
+                "overall": {"sequences": ["13"], **scores},
+            },
+            "baselines": {
+                "constant_velocity": {
+                    "sequences": {"13": {"t_rel": 50.0, "r_rel": 5.0, "ate": 9.0}},
+                    "averages": {k: {"t_rel": 50.0, "r_rel": 5.0, "ate": 9.0} for k in ("train", "test", "overall")},
+                }
+            },
+        }
+
+    seen = []
+
+    def fake_run(cfg, extra, dry_run, progress):
+        seed = int(next(o for o in extra if o.startswith("seed=")).split("=")[1])
+        seen.append(seed)
+        return {"stereo_run": f"s{seed}", "pose_run": f"p{seed}", "evaluation": evaluation(10.0 + 2 * seed)}
+
+    monkeypatch.setattr(odometry_table, "_odometry_runs_of_seed", fake_run)
+    result = odometry_table.odometry_runs(OmegaConf.create({"seeds": [0, 1]}), [])
+    assert seen == [0, 1] and result["pose_run"] == "p0" and [e["pose_run"] for e in result["per_seed"]] == ["p0", "p1"]
+    by_sequence = {row["sequence"]: row for row in result["rows"]}
+    assert list(by_sequence) == ["13", "Test avg", "Overall avg"]  # no train sequence: no Train avg row
+    assert by_sequence["13"]["t_rel"] == pytest.approx(11.0) and by_sequence["13"]["t_rel_std"] == pytest.approx(2**0.5)
+    assert by_sequence["13"]["ate"] == pytest.approx(22.0) and by_sequence["13"]["cv_t_rel_std"] == 0.0
+    assert by_sequence["13"]["seeds"] == [0, 1]

@@ -48,7 +48,7 @@ from superdepth.tables.driver import (
     run_driver,
     schedule_overrides,
 )
-from superdepth.tables.formatting import Column, latex_table, markdown_table
+from superdepth.tables.formatting import Column, aggregate_seeds, latex_table, markdown_table
 from superdepth.tables.runs import (
     evaluate_run,
     evaluation_dir,
@@ -215,7 +215,32 @@ def odometry_runs(
     cfg: DictConfig, extra: Sequence[str], dry_run: bool = False, progress: bool = True
 ) -> dict[str, Any] | None:
     """Train or reuse the stereo and pose runs, evaluate the pose run on the evaluation data; ``None`` in a dry
-    run (which prints every command: training, training, evaluation)."""
+    run (which prints every command: training, training, evaluation).
+
+    With ``seeds`` (``--seeds 0 1``) both stages train once per seed (``seed=S``; each pose stage starts from its
+    seed's stereo model) and the result's ``rows`` are the means over the seeds with their spread
+    (:func:`~superdepth.tables.formatting.aggregate_seeds`); the rest of the result (runs, plots) is the first
+    seed's, and ``per_seed`` keeps every seed's runs and rows."""
+    seeds = [int(seed) for seed in cfg.get("seeds") or []]
+    if not seeds:
+        return _odometry_runs_of_seed(cfg, extra, dry_run, progress)
+    results = [
+        _odometry_runs_of_seed(cfg, merge_overrides(extra, [f"seed={seed}"]), dry_run, progress) for seed in seeds
+    ]
+    if dry_run:
+        return None
+    per_seed = [
+        {"seed": seed, "stereo_run": r["stereo_run"], "pose_run": r["pose_run"], "rows": odometry_rows(r["evaluation"])}
+        for seed, r in zip(seeds, results)
+    ]
+    runs = [{**row, "seed": entry["seed"]} for entry in per_seed for row in entry["rows"]]
+    keys = [*METRICS, *(f"cv_{k}" for k in METRICS)]
+    return {**results[0], "seeds": seeds, "per_seed": per_seed, "rows": aggregate_seeds(runs, keys, group="sequence")}
+
+
+def _odometry_runs_of_seed(
+    cfg: DictConfig, extra: Sequence[str], dry_run: bool, progress: bool
+) -> dict[str, Any] | None:
     stereo_data, pose_data, data = data_choices(cfg)
     runtime = [] if progress else ["progress_bar=false"]
     # pose.KEY=VALUE: for the pose stage only (e.g. pose.trainer.max_epochs=80); the rest go to both stages.
@@ -359,7 +384,7 @@ def write_odometry_table(result: dict[str, Any], cfg: DictConfig, command: str, 
     """Write ``<output>.md``, ``.tex``, ``.json`` and the plots; returns their paths."""
     md_path, tex_path, json_path = output_paths(cfg.output, ".md", ".tex", ".json")
     evaluation = result["evaluation"]
-    rows = odometry_rows(evaluation)
+    rows = result.get("rows") or odometry_rows(evaluation)
     written = [str(md_path), str(tex_path), str(json_path)]
     plots = evaluation_dir(result["pose_run"], "odometry") / "plots"
     for plot in sorted(plots.glob("*.png")):
@@ -367,6 +392,13 @@ def write_odometry_table(result: dict[str, Any], cfg: DictConfig, command: str, 
         shutil.copyfile(plot, target)
         written.append(str(target))
     notes = odometry_notes(result, cfg, command, wall_time_s)
+    if result.get("seeds"):
+        notes.insert(
+            0,
+            f"Mean ± standard deviation over seeds {', '.join(str(s) for s in result['seeds'])} (both stages trained "
+            "once per seed; training times and plots: the first seed); bold only where a mean beats every other "
+            "row's by more than the two spreads together.",
+        )
     md_path.write_text(markdown_table(ODOMETRY_COLUMNS, rows) + "\n" + "\n\n".join(notes) + "\n")
     protocol = result["protocol"]
     caption = (
@@ -404,7 +436,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "pose_data, e.g. synthetic_eigen or kitti_eigen)",
     )
     parser.add_argument("--resolution", help="resolution group of both stages, e.g. 256x96 or 1024x384")
-    keys = ("data", "stereo_data", "pose_data", "resolution", "trainer", "schedule", "runs_dir", "output")
+    parser.add_argument(
+        "--seeds", nargs="+", type=int, help="train both stages once per seed and report mean ± std (e.g. 0 1)"
+    )
+    keys = ("data", "stereo_data", "pose_data", "resolution", "trainer", "schedule", "runs_dir", "output", "seeds")
     return run_driver(
         "odometry",
         "odometry_table",
@@ -412,6 +447,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         keys,
         odometry_runs,
         write_odometry_table,
-        lambda result: markdown_table(ODOMETRY_COLUMNS, odometry_rows(result["evaluation"])),
+        lambda result: markdown_table(ODOMETRY_COLUMNS, result.get("rows") or odometry_rows(result["evaluation"])),
         argv,
     )
