@@ -147,7 +147,8 @@ def rows_by_model(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, An
     """The rows of each model (its label), in order."""
     grouped: dict[str, list[dict[str, Any]]] = {}
     for row in rows:
-        grouped.setdefault(str(row["model"]), []).append(row)
+        # Rows of a sweep written before the models (one experiment) have no model: one group.
+        grouped.setdefault(str(row.get("model", "")), []).append(row)
     return grouped
 
 
