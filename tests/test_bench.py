@@ -272,3 +272,11 @@ def test_the_makefile_targets_run_the_sub_commands():
             ["make", "-n", "-C", str(REPO_ROOT), target, "ARGS=--x 1"], capture_output=True, text=True, check=True
         ).stdout
         assert any(command in line and line.rstrip().endswith("--x 1") for line in printed.splitlines()), printed
+
+
+def test_a_compiled_setting_without_a_compiler_is_refused_not_timed_eager(monkeypatch):
+    from superdepth.bench import build_step
+
+    monkeypatch.setenv("CXX", "no-such-compiler-xyz")
+    with pytest.raises(RuntimeError, match="--compile on: no C\\+\\+ compiler.*no-such-compiler-xyz"):
+        build_step("subpixel", 64, 32, 1, "bf16-mixed", True, "cpu", width_multiplier=0.25, compile=True)

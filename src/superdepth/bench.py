@@ -281,7 +281,12 @@ def measure(
         peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # kB on Linux
     # Counted after the timing and the memory reading: the counter's dispatch mode slows the step it counts.
     step.net.train()
-    flops = count_flops(step.step)
+    # A compiled setting is counted on its eager twin (the same operations): the counter's dispatch mode would make
+    # the compiled modules trace and compile again.
+    counted = step
+    if compile:
+        counted = build_step(upsampler, width, height, batch, precision, channels_last, device, width_multiplier)
+    flops = count_flops(counted.step)
     train_s = statistics.median(train_times)
     return {
         "upsampler": upsampler,
