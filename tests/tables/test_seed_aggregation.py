@@ -35,7 +35,8 @@ def test_aggregate_seeds_gives_the_mean_and_the_sample_spread():
     assert rows[0]["abs_rel_std"] == pytest.approx(math.sqrt(2 * 0.005**2))  # ddof 1: 0.00707
     assert rows[0]["abs_rel_per_seed"] == [0.120, 0.130]
     single = aggregate_seeds(_runs()[:1], ["abs_rel"])
-    assert single[0]["abs_rel_std"] == 0.0
+    assert single[0]["abs_rel"] == 0.120 and single[0]["abs_rel_std"] is None  # one seed: no spread to print
+    assert "±" not in markdown_table(COLUMNS[:2], [{"method": "SP", **single[0]}])
     missing = aggregate_seeds([{"key": "x", "abs_rel": None}, {"key": "x", "abs_rel": 0.1}], ["abs_rel"])
     assert missing[0]["abs_rel"] is None
 
@@ -182,5 +183,5 @@ def test_odometry_rows_over_seeds_are_means_with_spreads(monkeypatch):
     by_sequence = {row["sequence"]: row for row in result["rows"]}
     assert list(by_sequence) == ["13", "Test avg", "Overall avg"]  # no train sequence: no Train avg row
     assert by_sequence["13"]["t_rel"] == pytest.approx(11.0) and by_sequence["13"]["t_rel_std"] == pytest.approx(2**0.5)
-    assert by_sequence["13"]["ate"] == pytest.approx(22.0) and by_sequence["13"]["cv_t_rel_std"] == 0.0
+    assert by_sequence["13"]["ate"] == pytest.approx(22.0) and by_sequence["13"]["cv_t_rel_std"] == 0.0  # same values
     assert by_sequence["13"]["seeds"] == [0, 1]

@@ -125,7 +125,7 @@ def write_ablation_table(
             f"For scale: the best constant depth ({constant['constant_depth_m']:.1f} m, the split's median) scores "
             f"Abs Rel {constant['abs_rel']:.3f}, RMSE {constant['rmse']:.3f}, δ<1.25 {constant['a1']:.3f}."
         )
-    if rows[0].get("seeds"):
+    if len(rows[0].get("seeds") or []) > 1:  # one seed has no spread
         notes.append(
             f"Mean ± standard deviation over seeds {', '.join(str(s) for s in rows[0]['seeds'])}; bold only where a "
             "mean beats every other row's by more than the two spreads together."

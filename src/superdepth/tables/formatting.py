@@ -162,9 +162,9 @@ def aggregate_seeds(
     """Rows of the same ``group`` (e.g. a variant) over several seeds, as one row each, in first-seen order.
 
     Each of ``keys`` becomes the mean over the seeds, with ``<key>_std`` the sample standard deviation (ddof 1;
-    0 for one seed) and ``<key>_per_seed`` the values; ``seeds`` lists the seeds. Other fields are taken from the
-    group's first row; ``runs`` lists every member's ``seed`` and ``run_dir``. A run without a value for a key
-    (``None``) makes that mean ``None``.
+    ``None`` for one seed, which prints no spread) and ``<key>_per_seed`` the values; ``seeds`` lists the seeds.
+    Other fields are taken from the group's first row; ``runs`` lists every member's ``seed`` and ``run_dir``. A
+    run without a value for a key (``None``) makes that mean ``None``.
     """
     groups: dict[Any, list[Mapping[str, Any]]] = {}
     for run in runs:
@@ -181,7 +181,11 @@ def aggregate_seeds(
                 row[key], row[f"{key}_std"] = None, None
                 continue
             mean = math.fsum(values) / len(values)
-            variance = math.fsum((v - mean) ** 2 for v in values) / (len(values) - 1) if len(values) > 1 else 0.0
+            if len(values) == 1:
+                # One seed has no spread to show: "± 0.000" would claim one; the cell prints the value alone.
+                row[key], row[f"{key}_std"] = mean, None
+                continue
+            variance = math.fsum((v - mean) ** 2 for v in values) / (len(values) - 1)
             row[key], row[f"{key}_std"] = mean, math.sqrt(variance)
         rows.append(row)
     return rows

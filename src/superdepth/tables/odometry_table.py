@@ -392,7 +392,7 @@ def write_odometry_table(result: dict[str, Any], cfg: DictConfig, command: str, 
         shutil.copyfile(plot, target)
         written.append(str(target))
     notes = odometry_notes(result, cfg, command, wall_time_s)
-    if result.get("seeds"):
+    if len(result.get("seeds") or []) > 1:  # one seed has no spread
         notes.insert(
             0,
             f"Mean ± standard deviation over seeds {', '.join(str(s) for s in result['seeds'])} (both stages trained "

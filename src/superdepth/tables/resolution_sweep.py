@@ -200,7 +200,7 @@ def write_sweep(rows: Sequence[dict[str, Any]], cfg: DictConfig, command: str, w
         f"Training: {runs}. Made by `{command}` in {wall_time_s / 60:.1f} min in all. Plot: `{png_path.name}`; "
         f"learning curves: `{Path(str(cfg.output)).name}_curves.png`.",
     ]
-    if rows[0].get("seeds"):
+    if len(rows[0].get("seeds") or []) > 1:  # one seed has no spread
         notes.insert(
             1,
             f"Mean ± standard deviation over seeds {', '.join(str(s) for s in rows[0]['seeds'])} (training times: "
