@@ -158,12 +158,9 @@ def build_step(
     source = torch.rand(batch, 3, height, width, device=device)
     autocast = torch.autocast(device_type=device, dtype=torch.bfloat16, enabled=precision == "bf16-mixed")
     if compile:
-        from superdepth.compilation import compile_modules, compiler_missing  # imports torch: same reason
+        from superdepth.compilation import compile_modules  # imports torch: same reason
 
-        reason = compiler_missing(device)
-        if reason is not None:
-            raise RuntimeError(f"--compile on: {reason}")
-        compile_modules([net, loss_fn], device, key="bench --compile")
+        compile_modules([net, loss_fn], device, key="--compile on", missing="raise")
     return TrainStep(net, loss_fn, optimizer, images, source, autocast, device)
 
 

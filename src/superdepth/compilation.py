@@ -41,9 +41,16 @@ def compiler_missing(device_type: str) -> str | None:
 
 
 def compile_modules(
-    modules: Iterable[nn.Module], device_type: str, key: str = "model.compile", backend: str = "inductor"
+    modules: Iterable[nn.Module],
+    device_type: str,
+    key: str = "model.compile",
+    backend: str = "inductor",
+    missing: str = "warn",
 ) -> bool:
     """Compile each module in place for ``device_type``; returns whether it did.
+
+    Where no compiler is present, ``missing="warn"`` leaves the modules eager with a warning naming ``key``;
+    ``"raise"`` raises a ``RuntimeError`` instead (a benchmark must not time eager modules as compiled ones).
 
     ``backend`` is torch.compile's; ``"aot_eager"`` (graph capture and AOT autograd without code generation, no
     compiler needed) is what the quick test uses.
@@ -54,7 +61,9 @@ def compile_modules(
     """
     reason = compiler_missing(device_type) if backend == "inductor" else None
     if reason is not None:
-        log.warning("%s=true: %s; training runs eager (uncompiled, same results, slower)", key, reason)
+        if missing == "raise":
+            raise RuntimeError(f"{key}: {reason}")
+        log.warning("%s=true: %s; everything runs eager (uncompiled: the same results, slower)", key, reason)
         return False
     for module in modules:
         module.compile(backend=backend)
