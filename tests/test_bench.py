@@ -61,6 +61,7 @@ def test_measure_counts_the_step_it_times():
     assert row["train_step_conv_gflop"] > 0
     assert row["train_gflop_per_s"] == pytest.approx(row["train_step_gflop"] / row["train_step_s"])
     assert row["train_images_per_s"] == pytest.approx(1 / row["train_step_s"])
+    assert row["onnx_ms_per_image"] is None and row["checkpoint_encoder"] is False  # neither asked for
 
 
 def test_the_fraction_of_peak_is_the_achieved_rate_over_the_bf16_convolution_peak():
@@ -280,3 +281,51 @@ def test_a_compiled_setting_without_a_compiler_is_refused_not_timed_eager(monkey
     monkeypatch.setenv("CXX", "no-such-compiler-xyz")
     with pytest.raises(RuntimeError, match="--compile on: no C\\+\\+ compiler.*no-such-compiler-xyz"):
         build_step("subpixel", 64, 32, 1, "bf16-mixed", True, "cpu", width_multiplier=0.25, compile=True)
+
+
+# Memory and deployment columns: encoder checkpointing, the ONNX latency.
+def test_a_setting_with_encoder_checkpointing_and_onnx_reports_both():
+    row = bench.measure(
+        **TINY, steps=1, warmup=0, device="cpu", width_multiplier=0.25, checkpoint_encoder=True, onnx=True
+    )
+    assert row["checkpoint_encoder"] is True and row["onnx_ms_per_image"] > 0
+    # The step counted is the checkpointed one: recomputing the encoder adds its forward FLOPs to the step's.
+    plain = bench.count_flops(bench.build_step(**TINY, device="cpu", width_multiplier=0.25).step)
+    assert row["train_step_conv_gflop"] > plain["convolution"] / 1e9
+
+
+def test_the_onnx_graph_timed_is_checked_against_the_network(monkeypatch):
+    step = bench.build_step(**TINY, device="cpu", width_multiplier=0.25)
+    step.net.eval()
+    assert bench.onnx_latency(step.net, step.images, steps=1, warmup=0) > 0
+    import onnxruntime
+
+    class WrongSession:  # a graph that answers something else than the network
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def run(self, outputs, feed):
+            return [feed["image"][:, :1] * 0 + 0.5]
+
+    monkeypatch.setattr(onnxruntime, "InferenceSession", WrongSession)
+    with pytest.raises(RuntimeError, match="bench ONNX graph"):
+        bench.onnx_latency(step.net, step.images, steps=1, warmup=0)
+
+
+def test_the_command_line_crosses_encoder_checkpointing_and_passes_onnx(canned, tmp_path):
+    argv = [
+        "--resolutions",
+        "128x64",
+        "--upsamplers",
+        "subpixel",
+        "--precisions",
+        "bf16-mixed",
+        "--channels-last",
+        "on",
+    ]
+    assert (
+        bench_cli.main([*argv, "--checkpoint-encoder", "off", "on", "--onnx", "--no-peak", "--out", str(tmp_path)]) == 0
+    )
+    settings = [payload for flag, payload in canned if flag == "--one"]
+    assert [s["checkpoint_encoder"] for s in settings] == [False, True] and all(s["onnx"] for s in settings)
+    assert "| onnxruntime ms/img |" in (tmp_path / "bench.md").read_text()

@@ -43,6 +43,7 @@ __all__ = [
     "machine_description",
     "markdown",
     "measure",
+    "onnx_latency",
     "peak",
     "peak_fraction",
     "timer",
@@ -137,11 +138,13 @@ def build_step(
     device: str,
     width_multiplier: float = 1.0,
     compile: bool = False,
+    checkpoint_encoder: bool = False,
 ) -> TrainStep:
     """The network, loss, optimiser and inputs of one setting (seed 0): the one place they are built, so that a
     variant changes here and every measurement runs it. ``compile``: the net and the loss through
     ``torch.compile`` (:func:`superdepth.compilation.compile_modules`, as ``model.compile=true`` trains); a
-    machine without a compiler refuses the setting instead of timing the eager step under a compiled label."""
+    machine without a compiler refuses the setting instead of timing the eager step under a compiled label.
+    ``checkpoint_encoder``: the encoder's activation checkpointing (``model.depth_net.checkpoint_encoder``)."""
     # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
     import torch
 
@@ -150,7 +153,9 @@ def build_step(
 
     torch.manual_seed(0)
     memory_format = torch.channels_last if channels_last else torch.contiguous_format
-    net = DispNet(disp_upsampler=upsampler, width_multiplier=width_multiplier).to(device)
+    net = DispNet(
+        disp_upsampler=upsampler, width_multiplier=width_multiplier, checkpoint_encoder=checkpoint_encoder
+    ).to(device)
     net = net.to(memory_format=memory_format)
     loss_fn = StereoLoss()
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-4, fused=True)
@@ -254,14 +259,19 @@ def measure(
     device: str,
     width_multiplier: float = 1.0,
     compile: bool = False,
+    checkpoint_encoder: bool = False,
+    onnx: bool = False,
 ) -> dict[str, Any]:
     """One setting, in this process: train and inference times, peak memory, the train step's FLOPs. With
     ``compile`` the first train and inference calls (which compile) are reported as ``compile_s`` and
-    ``infer_compile_s`` and never timed as steps."""
+    ``infer_compile_s`` and never timed as steps. ``onnx`` (CPU): also the latency of the same network exported
+    to ONNX under onnxruntime (:func:`onnx_latency`), measured after the peak memory is read."""
     # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
     import torch
 
-    step = build_step(upsampler, width, height, batch, precision, channels_last, device, width_multiplier, compile)
+    step = build_step(
+        upsampler, width, height, batch, precision, channels_last, device, width_multiplier, compile, checkpoint_encoder
+    )
     timed = timer(device)
     if device == "cuda":
         torch.cuda.reset_peak_memory_stats()
@@ -276,13 +286,25 @@ def measure(
         peak_gb = torch.cuda.max_memory_allocated() / 2**30
     else:
         peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # kB on Linux
+    onnx_ms = onnx_latency(step.net, step.images, steps, warmup) if onnx and device == "cpu" else None
     # Counted after the timing and the memory reading: the counter's dispatch mode slows the step it counts.
     step.net.train()
     # A compiled setting is counted on its eager twin (the same operations): the counter's dispatch mode would make
     # the compiled modules trace and compile again.
     counted = step
     if compile:
-        counted = build_step(upsampler, width, height, batch, precision, channels_last, device, width_multiplier)
+        counted = build_step(
+            upsampler,
+            width,
+            height,
+            batch,
+            precision,
+            channels_last,
+            device,
+            width_multiplier,
+            False,
+            checkpoint_encoder,
+        )
     flops = count_flops(counted.step)
     train_s = statistics.median(train_times)
     return {
@@ -294,17 +316,66 @@ def measure(
         "device": device,
         "width_multiplier": width_multiplier,
         "compile": compile,
+        "checkpoint_encoder": checkpoint_encoder,
         "compile_s": compile_s,
         "infer_compile_s": infer_compile_s,
         "train_images_per_s": batch / train_s,
         "train_step_s": train_s,
         "infer_ms_per_image": 1000.0 * statistics.median(infer_times) / batch,
+        "onnx_ms_per_image": onnx_ms,
         "peak_memory_gb": peak_gb,
         "train_step_gflop": flops["total"] / _GIGA,
         "train_step_conv_gflop": flops["convolution"] / _GIGA,
         "train_gflop_per_s": flops["total"] / train_s / _GIGA,
         "train_step_flops_by_op": flops["by_op"],
     }
+
+
+def onnx_latency(net: Any, images: Any, steps: int, warmup: int) -> float:
+    """Milliseconds per image of ``net``'s finest disparity exported to ONNX (float32, the legacy exporter and
+    opset of ``superdepth-export``) and run by onnxruntime's CPU provider on ``images`` (B, 3, H, W): the median
+    of ``steps`` calls after ``warmup``. A compiled ``net`` is exported through its original module; the
+    weights are the same tensors. The exported graph's output is checked against ``net``'s in float32 first."""
+    # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
+    import tempfile
+    import warnings
+
+    import torch
+    from omegaconf import OmegaConf
+
+    from superdepth.config import CONF_DIR
+    from superdepth.export import FinestDisparity, _check  # imports torch: same reason
+    from superdepth.extras import require
+
+    onnxruntime = require("onnxruntime", "export", "superdepth-bench --onnx")
+    require("onnx", "export", "superdepth-bench --onnx")
+    opset = int(OmegaConf.load(CONF_DIR / "export.yaml").opset)  # superdepth-export's, so both time one graph
+    module = getattr(net, "_orig_mod", net)  # torch.compile(net) wraps; nn.Module.compile() compiles in place
+    exported = FinestDisparity(module).eval()
+    example = images[:1].float().contiguous()
+    feed = {"image": images.float().contiguous().cpu().numpy()}
+    with tempfile.TemporaryDirectory() as folder:
+        path = f"{folder}/bench.onnx"
+        with warnings.catch_warnings(), torch.no_grad():
+            # Tracing fixes the input size; the shape checks it warns about are constant for that size.
+            warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)
+            torch.onnx.export(
+                exported,
+                (example,),
+                path,
+                dynamo=False,
+                opset_version=opset,
+                input_names=["image"],
+                output_names=["disparity"],
+                dynamic_axes={"image": {0: "batch"}, "disparity": {0: "batch"}},
+            )
+        session = onnxruntime.InferenceSession(path, providers=["CPUExecutionProvider"])
+        # The graph timed is the network's: checked once, as superdepth-export checks the files it writes.
+        with torch.no_grad():
+            expected = exported(images.float())
+        _check("bench ONNX graph", torch.from_numpy(session.run(None, feed)[0]), expected, atol=1e-4, rtol=1e-3)
+        seconds = _median_time(lambda: session.run(None, feed), "cpu", steps, warmup)
+    return 1000.0 * seconds / images.shape[0]
 
 
 def machine_description(device: str) -> str:
@@ -336,8 +407,9 @@ def markdown(rows: list[dict[str, Any]], machine: str, peaks: dict[str, dict[str
         ]
     lines += [
         "| up-sampler | resolution | batch | precision | channels_last | train img/s | train step (s) "
-        "| inference ms/img | peak memory (GB) | train GFLOP (conv / total) | train GFLOP/s | % of bf16 conv peak |",
-        "|---|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| inference ms/img | onnxruntime ms/img | peak memory (GB) | train GFLOP (conv / total) | train GFLOP/s "
+        "| % of bf16 conv peak |",
+        "|---|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         fraction = peak_fraction(r, peaks)
@@ -345,11 +417,14 @@ def markdown(rows: list[dict[str, Any]], machine: str, peaks: dict[str, dict[str
         upsampler = r["upsampler"] + (
             f" (width x{r['width_multiplier']:g})" if r.get("width_multiplier", 1) != 1 else ""
         )
+        if r.get("checkpoint_encoder"):
+            upsampler += ", encoder checkpointing"
         if r.get("compile"):
             upsampler += f", compiled in {r['compile_s']:.0f} s"
         lines.append(
             f"| {upsampler} | {r['resolution']} | {r['batch']} | {r['precision']} | {r['channels_last']} "
             f"| {r['train_images_per_s']:.2f} | {r['train_step_s']:.3f} | {r['infer_ms_per_image']:.1f} "
+            f"| {_number(r.get('onnx_ms_per_image'), '.1f')} "
             f"| {r['peak_memory_gb']:.2f} | {gflop} | {_number(r.get('train_gflop_per_s'), '.1f')} "
             f"| {_number(None if fraction is None else 100 * fraction, '.1f')} |"
         )

@@ -25,6 +25,7 @@ from superdepth.bench import (
     peak,
     peak_fraction,
 )
+from superdepth.extras import require
 
 __all__ = ["SUBCOMMANDS", "main"]
 
@@ -81,6 +82,18 @@ def main(argv: list[str] | None = None) -> int:
         choices=["off", "on"],
         help="torch.compile the net and loss (as model.compile=true); 'off on' measures both",
     )
+    parser.add_argument(
+        "--checkpoint-encoder",
+        nargs="+",
+        default=["off"],
+        choices=["off", "on"],
+        help="DispNet's encoder activation checkpointing (model.depth_net.checkpoint_encoder); 'off on' measures both",
+    )
+    parser.add_argument(
+        "--onnx",
+        action="store_true",
+        help="also time the network exported to ONNX under onnxruntime (CPU; needs superdepth[export])",
+    )
     parser.add_argument("--batch", type=int, default=4)
     parser.add_argument("--steps", type=int, default=5)
     parser.add_argument("--warmup", type=int, default=2)
@@ -111,6 +124,10 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch  # after parse_args: --help and argument errors do not wait for torch (~1.2 s)
 
+    if args.onnx:  # before any setting runs: one clear message instead of one failure per setting
+        require("onnx", "export", "superdepth-bench --onnx")
+        require("onnxruntime", "export", "superdepth-bench --onnx")
+
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
     if args.one:
         print(json.dumps(measure(**json.loads(args.one))))
@@ -127,10 +144,14 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--resolutions: {resolution!r} is not WIDTHxHEIGHT")
         for upsampler in args.upsamplers:
             for precision in args.precisions:
-                for cl, compiled in ((c, k) for c in args.channels_last for k in args.compile):
+                for cl, compiled, recompute in (
+                    (c, k, r) for c in args.channels_last for k in args.compile for r in args.checkpoint_encoder
+                ):
                     settings.append(
                         dict(
                             compile=compiled == "on",
+                            checkpoint_encoder=recompute == "on",
+                            onnx=args.onnx,
                             upsampler=upsampler,
                             width=width,
                             height=height,
