@@ -329,3 +329,24 @@ def test_the_command_line_crosses_encoder_checkpointing_and_passes_onnx(canned, 
     settings = [payload for flag, payload in canned if flag == "--one"]
     assert [s["checkpoint_encoder"] for s in settings] == [False, True] and all(s["onnx"] for s in settings)
     assert "| onnxruntime ms/img |" in (tmp_path / "bench.md").read_text()
+
+
+def test_the_peak_memory_window_forgets_what_came_before_it():
+    big = torch.ones(2**27)  # 512 MiB, touched
+    del big  # a block this size is its own mapping: freed at once
+    before = bench.peak_memory_gb("cpu")
+    assert bench.reset_peak_memory("cpu")
+    window = bench.peak_memory_gb("cpu")
+    assert window < before - 0.4  # the freed 512 MiB was in the old window only
+    kept = torch.ones(2**26)  # 256 MiB inside the new window
+    assert bench.peak_memory_gb("cpu") > window + 0.2
+    del kept
+
+
+def test_the_loss_recomputation_is_a_setting_of_the_step_and_of_the_command_line(canned, tmp_path):
+    assert bench.build_step(**TINY, device="cpu", recompute_photometric=True).loss_fn.recompute_photometric
+    assert not bench.build_step(**TINY, device="cpu").loss_fn.recompute_photometric
+    argv = ["--resolutions", "128x64", "--upsamplers", "subpixel", "--precisions", "bf16-mixed", "--channels-last", "on"]
+    assert bench_cli.main([*argv, "--recompute-photometric", "off", "on", "--no-peak", "--out", str(tmp_path)]) == 0
+    settings = [payload for flag, payload in canned if flag == "--one"]
+    assert [s["recompute_photometric"] for s in settings] == [False, True]

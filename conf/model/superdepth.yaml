@@ -50,6 +50,9 @@ stereo_loss:
   num_scales: null
   full_resolution: false
   direction: right_to_left
+  # Recompute each level's photometric error maps (SSIM, L1) in the backward pass instead of keeping them: the same
+  # gradients, less activation memory (docs/training.md has the figures).
+  recompute_photometric: false
 
 pose_net: null
 multiview_loss: null

@@ -3,12 +3,13 @@
 ``python -m superdepth.bench [--resolutions 512x192 1024x384] [--upsamplers ...] [--batch 4] [--steps 5]``
 
 Every setting runs in its own process, so peak memory is that setting's alone: on CUDA
-``torch.cuda.max_memory_allocated``, on CPU the process's peak resident set size (which includes the
-interpreter and libraries, about 0.4 GB). Times are medians over ``--steps`` after ``--warmup`` steps; on CUDA
-they are measured with CUDA events. A training step is DispNet forward + StereoLoss + backward + fused Adam
-on random images; inference is a no-grad forward of one batch, reported per image. Results go to
-``runs/bench/bench.json`` and a markdown table (``bench.md``), or with ``--publish`` to ``results/`` (which
-``make bench`` without ``ARGS`` does). This is a benchmark, not a test.
+``torch.cuda.max_memory_allocated``, on CPU the peak resident set size (which includes the interpreter and
+libraries, about 0.4 GB) of the timed steps, the compiler's memory of a compiled setting left out
+(:func:`reset_peak_memory`); the process's whole-life peak is ``process_peak_memory_gb`` in the JSON. Times are
+medians over ``--steps`` after ``--warmup`` steps; on CUDA they are measured with CUDA events. A training step is
+DispNet forward + StereoLoss + backward + fused Adam on random images; inference is a no-grad forward of one batch,
+reported per image. Results go to ``runs/bench/bench.json`` and a markdown table (``bench.md``), or with
+``--publish`` to ``results/`` (which ``make bench`` without ``ARGS`` does). This is a benchmark, not a test.
 
 Beside the settings, the same invocation measures the machine's peak (:func:`peak`, in a process of its own):
 a bf16 and an fp32 4096x4096 matmul and a bf16 channels_last 3x3 convolution 128 -> 128 on (4, 128, 96, 256),
@@ -45,7 +46,9 @@ __all__ = [
     "measure",
     "onnx_latency",
     "peak",
+    "peak_memory_gb",
     "peak_fraction",
+    "reset_peak_memory",
     "timer",
 ]
 
@@ -139,12 +142,14 @@ def build_step(
     width_multiplier: float = 1.0,
     compile: bool = False,
     checkpoint_encoder: bool = False,
+    recompute_photometric: bool = False,
 ) -> TrainStep:
     """The network, loss, optimiser and inputs of one setting (seed 0): the one place they are built, so that a
     variant changes here and every measurement runs it. ``compile``: the net and the loss through
     ``torch.compile`` (:func:`superdepth.compilation.compile_modules`, as ``model.compile=true`` trains); a
     machine without a compiler refuses the setting instead of timing the eager step under a compiled label.
-    ``checkpoint_encoder``: the encoder's activation checkpointing (``model.depth_net.checkpoint_encoder``)."""
+    ``checkpoint_encoder``: the encoder's activation checkpointing (``model.depth_net.checkpoint_encoder``);
+    ``recompute_photometric``: the loss's (``model.stereo_loss.recompute_photometric``)."""
     # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
     import torch
 
@@ -157,7 +162,7 @@ def build_step(
         disp_upsampler=upsampler, width_multiplier=width_multiplier, checkpoint_encoder=checkpoint_encoder
     ).to(device)
     net = net.to(memory_format=memory_format)
-    loss_fn = StereoLoss()
+    loss_fn = StereoLoss(recompute_photometric=recompute_photometric)
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-4, fused=True)
     images = torch.rand(batch, 3, height, width, device=device).contiguous(memory_format=memory_format)
     source = torch.rand(batch, 3, height, width, device=device)
@@ -260,32 +265,46 @@ def measure(
     width_multiplier: float = 1.0,
     compile: bool = False,
     checkpoint_encoder: bool = False,
+    recompute_photometric: bool = False,
     onnx: bool = False,
 ) -> dict[str, Any]:
     """One setting, in this process: train and inference times, peak memory, the train step's FLOPs. With
     ``compile`` the first train and inference calls (which compile) are reported as ``compile_s`` and
     ``infer_compile_s`` and never timed as steps. ``onnx`` (CPU): also the latency of the same network exported
     to ONNX under onnxruntime (:func:`onnx_latency`), measured after the peak memory is read."""
-    # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
-    import torch
-
-    step = build_step(
-        upsampler, width, height, batch, precision, channels_last, device, width_multiplier, compile, checkpoint_encoder
+    setting = dict(
+        upsampler=upsampler,
+        width=width,
+        height=height,
+        batch=batch,
+        precision=precision,
+        channels_last=channels_last,
+        device=device,
+        width_multiplier=width_multiplier,
+        checkpoint_encoder=checkpoint_encoder,
+        recompute_photometric=recompute_photometric,
     )
+    step = build_step(**setting, compile=compile)
     timed = timer(device)
-    if device == "cuda":
-        torch.cuda.reset_peak_memory_stats()
+    # The compile calls come first, train then inference, so that the peak read below is the steps' alone: the
+    # compiler's own memory (graphs, generated code) is in the process peak only.
+    compile_s = infer_compile_s = None
+    if compile:
+        step.net.train()
+        compile_s = timed(step.step)
+        step.net.eval()
+        infer_compile_s = timed(step.infer)
+    _sync(device)
+    before_steps = peak_memory_gb(device)
+    steps_only = reset_peak_memory(device)
     step.net.train()
-    compile_s = timed(step.step) if compile else None
     train_times = [timed(step.step) for _ in range(warmup + steps)][warmup:]
     step.net.eval()
-    infer_compile_s = timed(step.infer) if compile else None
     infer_times = [timed(step.infer) for _ in range(warmup + steps)][warmup:]
     _sync(device)
-    if device == "cuda":
-        peak_gb = torch.cuda.max_memory_allocated() / 2**30
-    else:
-        peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # kB on Linux
+    peak_gb = peak_memory_gb(device)
+    # Where the window could not be reset, the compiler's peak stays in it: then both are the process's.
+    process_peak_gb = max(before_steps, peak_gb) if steps_only else peak_gb
     onnx_ms = onnx_latency(step.net, step.images, steps, warmup) if onnx and device == "cpu" else None
     # Counted after the timing and the memory reading: the counter's dispatch mode slows the step it counts.
     step.net.train()
@@ -293,18 +312,7 @@ def measure(
     # the compiled modules trace and compile again.
     counted = step
     if compile:
-        counted = build_step(
-            upsampler,
-            width,
-            height,
-            batch,
-            precision,
-            channels_last,
-            device,
-            width_multiplier,
-            False,
-            checkpoint_encoder,
-        )
+        counted = build_step(**setting)
     flops = count_flops(counted.step)
     train_s = statistics.median(train_times)
     return {
@@ -317,6 +325,7 @@ def measure(
         "width_multiplier": width_multiplier,
         "compile": compile,
         "checkpoint_encoder": checkpoint_encoder,
+        "recompute_photometric": recompute_photometric,
         "compile_s": compile_s,
         "infer_compile_s": infer_compile_s,
         "train_images_per_s": batch / train_s,
@@ -324,11 +333,48 @@ def measure(
         "infer_ms_per_image": 1000.0 * statistics.median(infer_times) / batch,
         "onnx_ms_per_image": onnx_ms,
         "peak_memory_gb": peak_gb,
+        "process_peak_memory_gb": process_peak_gb,
         "train_step_gflop": flops["total"] / _GIGA,
         "train_step_conv_gflop": flops["convolution"] / _GIGA,
         "train_gflop_per_s": flops["total"] / train_s / _GIGA,
         "train_step_flops_by_op": flops["by_op"],
     }
+
+
+def reset_peak_memory(device: str) -> bool:
+    """Start a new peak-memory window: on CUDA the allocator's peak statistics; on Linux the process's resident
+    high-water mark (``/proc/self/clear_refs``, kernel >= 4.0). False where the window cannot be reset."""
+    # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
+    import torch
+
+    if device == "cuda":
+        torch.cuda.reset_peak_memory_stats()
+        return True
+    try:
+        with open("/proc/self/clear_refs", "w") as clear_refs:
+            clear_refs.write("5")
+    except OSError:
+        return False
+    return True
+
+
+def peak_memory_gb(device: str) -> float:
+    """Peak memory in GiB since the last :func:`reset_peak_memory` (else since the start): on CUDA the allocator's
+    peak; on the CPU the process's resident high-water mark (``VmHWM``; ``ru_maxrss`` where /proc is missing,
+    which the same reset also lowers on Linux)."""
+    # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
+    import torch
+
+    if device == "cuda":
+        return torch.cuda.max_memory_allocated() / 2**30
+    try:
+        with open("/proc/self/status") as status:
+            lines = [line for line in status if line.startswith("VmHWM:")]
+    except OSError:
+        lines = []
+    if lines:
+        return int(lines[0].split()[1]) / 2**20  # "VmHWM:  1644 kB"
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # kB on Linux
 
 
 def onnx_latency(net: Any, images: Any, steps: int, warmup: int) -> float:
@@ -419,6 +465,8 @@ def markdown(rows: list[dict[str, Any]], machine: str, peaks: dict[str, dict[str
         )
         if r.get("checkpoint_encoder"):
             upsampler += ", encoder checkpointing"
+        if r.get("recompute_photometric"):
+            upsampler += ", photometric recomputed"
         if r.get("compile"):
             upsampler += f", compiled in {r['compile_s']:.0f} s"
         lines.append(

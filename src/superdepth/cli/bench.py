@@ -90,6 +90,13 @@ def main(argv: list[str] | None = None) -> int:
         help="DispNet's encoder activation checkpointing (model.depth_net.checkpoint_encoder); 'off on' measures both",
     )
     parser.add_argument(
+        "--recompute-photometric",
+        nargs="+",
+        default=["off"],
+        choices=["off", "on"],
+        help="the loss recomputes its photometric maps in backward (model.stereo_loss.recompute_photometric)",
+    )
+    parser.add_argument(
         "--onnx",
         action="store_true",
         help="also time the network exported to ONNX under onnxruntime (CPU; needs superdepth[export])",
@@ -144,13 +151,18 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--resolutions: {resolution!r} is not WIDTHxHEIGHT")
         for upsampler in args.upsamplers:
             for precision in args.precisions:
-                for cl, compiled, recompute in (
-                    (c, k, r) for c in args.channels_last for k in args.compile for r in args.checkpoint_encoder
+                for cl, compiled, recompute, photometric in (
+                    (c, k, r, f)
+                    for c in args.channels_last
+                    for k in args.compile
+                    for r in args.checkpoint_encoder
+                    for f in args.recompute_photometric
                 ):
                     settings.append(
                         dict(
                             compile=compiled == "on",
                             checkpoint_encoder=recompute == "on",
+                            recompute_photometric=photometric == "on",
                             onnx=args.onnx,
                             upsampler=upsampler,
                             width=width,

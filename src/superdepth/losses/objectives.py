@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
+from torch.utils.checkpoint import checkpoint
 
 from superdepth.checks import check_image, check_number, check_same_shape, check_shape
 from superdepth.geometry.warp import STEREO_DIRECTIONS, stereo_warp, view_warp
@@ -48,6 +49,12 @@ def _resize_image(image: Tensor, size: tuple[int, int]) -> Tensor:
     return F.interpolate(image, size=size, mode="area")
 
 
+def _photometric_mean(
+    target: Tensor, reconstruction: Tensor, alpha: float, moments: tuple[Tensor, Tensor] | None
+) -> Tensor:
+    return photometric_error(target, reconstruction, alpha, moments).mean()
+
+
 def _upsample_disparity(disparity: Tensor, size: tuple[int, int]) -> Tensor:
     """Bilinear resize; the values need no rescaling because disparity is a fraction of the width."""
     if tuple(disparity.shape[-2:]) == size:
@@ -84,6 +91,10 @@ class StereoLoss(nn.Module):
             :func:`superdepth.geometry.warp.stereo_warp`.
         smoothness_mean_normalize: divide disparities by their mean inside the smoothness term
             (monodepth2); off by default, as in the paper.
+        recompute_photometric: in training, keep only each level's reconstruction for the backward pass and
+            recompute its photometric error map (SSIM's local moments and products, the L1 term) there
+            (``torch.utils.checkpoint``): the same values and gradients, about a dozen fewer full-size float32
+            maps kept per level, and one more evaluation of the error maps per step.
     """
 
     def __init__(
@@ -95,6 +106,7 @@ class StereoLoss(nn.Module):
         full_resolution: bool = False,
         direction: str = "right_to_left",
         smoothness_mean_normalize: bool = False,
+        recompute_photometric: bool = False,
     ) -> None:
         super().__init__()
         self.alpha = _check_alpha(alpha)
@@ -110,12 +122,14 @@ class StereoLoss(nn.Module):
             raise ValueError(f"direction must be one of {STEREO_DIRECTIONS}, got {direction!r}")
         self.direction = direction
         self.smoothness_mean_normalize = bool(smoothness_mean_normalize)
+        self.recompute_photometric = bool(recompute_photometric)
 
     def extra_repr(self) -> str:
         return (
             f"alpha={self.alpha}, smoothness_weight={self.smoothness_weight}, "
             f"occlusion_weight={self.occlusion_weight}, num_scales={self.num_scales}, "
-            f"full_resolution={self.full_resolution}, direction={self.direction!r}"
+            f"full_resolution={self.full_resolution}, direction={self.direction!r}, "
+            f"recompute_photometric={self.recompute_photometric}"
         )
 
     def _levels(self, disparities: Sequence[Tensor]) -> list[Tensor]:
@@ -137,6 +151,16 @@ class StereoLoss(nn.Module):
         if self.full_resolution:
             return _upsample_disparity(disparity, (image.shape[-2], image.shape[-1])), image
         return disparity, _resize_image(image, (disparity.shape[-2], disparity.shape[-1]))
+
+    def _photometric_mean(
+        self, target: Tensor, reconstruction: Tensor, moments: tuple[Tensor, Tensor] | None
+    ) -> Tensor:
+        """The level's mean photometric error; with ``recompute_photometric`` (and a graph to keep) its maps are
+        recomputed in the backward pass instead of kept."""
+        if self.recompute_photometric and torch.is_grad_enabled() and reconstruction.requires_grad:
+            # Non-reentrant: keyword arguments, autocast state and the shared moments' graph are handled.
+            return checkpoint(_photometric_mean, target, reconstruction, self.alpha, moments, use_reentrant=False)
+        return _photometric_mean(target, reconstruction, self.alpha, moments)
 
     def reconstruct(self, disparity: Tensor, source: Tensor) -> Tensor:
         """Target view synthesised from ``source`` with one level's disparity, as the loss sees it.
@@ -203,7 +227,7 @@ class StereoLoss(nn.Module):
             size = (warp_target.shape[-2], warp_target.shape[-1])
             if size not in moments:
                 moments[size] = local_moments(warp_target) if self.alpha > 0 and min(size) >= 2 else None
-            photometric = photometric_error(warp_target, reconstruction, self.alpha, moments[size]).mean()
+            photometric = self._photometric_mean(warp_target, reconstruction, moments[size])
             level_size = (disparity.shape[-2], disparity.shape[-1])
             smoothness_image = _resize_image(target, level_size)
             if level_size not in weights:
