@@ -346,7 +346,16 @@ def test_the_peak_memory_window_forgets_what_came_before_it():
 def test_the_loss_recomputation_is_a_setting_of_the_step_and_of_the_command_line(canned, tmp_path):
     assert bench.build_step(**TINY, device="cpu", recompute_photometric=True).loss_fn.recompute_photometric
     assert not bench.build_step(**TINY, device="cpu").loss_fn.recompute_photometric
-    argv = ["--resolutions", "128x64", "--upsamplers", "subpixel", "--precisions", "bf16-mixed", "--channels-last", "on"]
+    argv = [
+        "--resolutions",
+        "128x64",
+        "--upsamplers",
+        "subpixel",
+        "--precisions",
+        "bf16-mixed",
+        "--channels-last",
+        "on",
+    ]
     assert bench_cli.main([*argv, "--recompute-photometric", "off", "on", "--no-peak", "--out", str(tmp_path)]) == 0
     settings = [payload for flag, payload in canned if flag == "--one"]
     assert [s["recompute_photometric"] for s in settings] == [False, True]

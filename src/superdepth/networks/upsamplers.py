@@ -64,8 +64,46 @@ class Upsampler(nn.Module, abc.ABC):
         return f"{self.in_channels}, {self.out_channels}, scale_factor={self.scale_factor}"
 
 
+def split_taps_into_phases(taps: torch.Tensor, scale_factor: int, kernel_size: int) -> torch.Tensor:
+    """Rows of ``K = kernel_size`` taps (``K`` odd) as ``(s, K')`` taps per row: ``(n, K) -> (n, s, K')``.
+
+    One axis of nearest up-sampling by ``s`` then a ``K``-tap convolution with padding ``r = K // 2``:
+    output row ``Y = s * i + p`` reads up-sampled rows ``Y + k - r`` (tap ``k`` in ``[0, K)``), which are
+    input rows ``i + floor((p + k - r) / s)``, and rows out of range are the zero padding in both views.
+    So phase ``p`` is a ``K' = 2 r' + 1``-tap convolution of the input with padding ``r' = ceil(r / s)``,
+    whose tap ``a`` is the sum of the taps ``k`` with ``floor((p + k - r) / s) == a - r'``.
+
+    Computed without matrix products (autocast runs an einsum in bf16, and turning autocast off around one
+    makes torch.compile's weight gradient differ from eager's): for phase ``p`` the taps are zero-padded so
+    that tap ``k`` sits at ``j = p + k - r + s r'`` in ``[0, s K')``; since ``floor(j / s) = a``, summing
+    groups of ``s`` consecutive entries gives the ``K'`` taps. Sizes are Python ints, never read from ``taps``: a traced
+    export would turn them into graph values (and the legacy ONNX exporter then mistranslates the Pad).
+    """
+    s = check_int(scale_factor, "scale_factor", minimum=1)
+    k = check_int(kernel_size, "kernel_size", minimum=1)
+    r = k // 2
+    r_low = -(-r // s)
+    k_low = 2 * r_low + 1
+    phases = []
+    for phase in range(s):
+        left = phase + s * r_low - r
+        padded = F.pad(taps, (left, s * k_low - k - left))
+        phases.append(padded.reshape(-1, k_low, s).sum(dim=-1))
+    return torch.stack(phases, dim=-2)
+
+
 class ResizeConv(Upsampler):
     """Nearest-neighbour up-sampling by ``s``, then a ``kernel_size`` convolution (stride 1, zero padding).
+
+    ``(B, in_channels, h, w) -> (B, out_channels, h * s, w * s)``; the parameters (state-dict keys
+    ``conv.weight`` ``(out, in, K, K)`` and ``conv.bias``) are those of that convolution. For ``s > 1``
+    it is usually computed by an exact reformulation, the phase (sub-pixel) decomposition: each of the
+    ``s**2`` output phases ``(py, px)`` is a convolution of the *low-resolution* input with a kernel summed
+    from the taps of ``conv.weight`` (:func:`split_taps_into_phases`), so all of them are one convolution
+    ``in -> out * s**2`` with kernel ``K' = 2 * ceil((K // 2) / s) + 1`` (3 for ``K = 3``) and padding
+    ``K' // 2`` (:meth:`phase_weight`), followed by ``pixel_shuffle(s)``. It equals
+    ``conv(interpolate(x, scale_factor=s, mode="nearest"))`` up to float rounding; :meth:`uses_phases`
+    says which of the two runs (the one that keeps less for the backward pass).
 
     At ``s = 1`` this is a plain convolution, i.e. exactly Godard et al.'s ``get_disp`` layer when it
     produces one disparity channel.
@@ -77,11 +115,53 @@ class ResizeConv(Upsampler):
         if kernel_size % 2 == 0:
             raise ValueError(f"kernel_size must be odd so the output stays aligned, got {kernel_size}")
         self.conv = nn.Conv2d(in_channels, out_channels, kernel_size, padding=kernel_size // 2)
+        self.kernel_size = kernel_size
+        self.phase_kernel_size = 2 * -(-(kernel_size // 2) // self.scale_factor) + 1
+
+    def phase_weight(self) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Weight ``(out * s**2, in, K', K')`` and bias ``(out * s**2,)`` of the low-resolution convolution.
+
+        Channel ``o * s**2 + py * s + px`` is output channel ``o`` at phase ``(py, px)``, the order
+        ``pixel_shuffle`` reads. Computed from the live ``conv.weight`` in its own dtype, so gradients flow
+        to it and, under autocast, the convolution casts the result as it casts ``conv.weight`` otherwise.
+        """
+        s, k, k_low = self.scale_factor, self.kernel_size, self.phase_kernel_size
+        c_out, c_in = self.out_channels, self.in_channels
+        weight, bias = self.conv.weight, self.conv.bias
+        columns = split_taps_into_phases(weight.reshape(-1, k), s, k).reshape(c_out, c_in, k, s, k_low)
+        rows = columns.movedim(2, -1).reshape(-1, k)  # (out, in, px, b, K), flattened
+        phased = split_taps_into_phases(rows, s, k).reshape(c_out, c_in, s, k_low, s, k_low)  # (out, in, px, b, py, a)
+        phased = phased.permute(0, 4, 2, 1, 5, 3).reshape(c_out * s * s, c_in, k_low, k_low)
+        return phased, (None if bias is None else bias.repeat_interleave(s * s))
+
+    def uses_phases(self, x: torch.Tensor) -> bool:
+        """Whether ``x`` goes through the phase form: when it saves fewer elements for backward.
+
+        The convolution saves its input and weight: the plain form the ``s**2`` times larger up-sampled
+        input (and the parameter, or under autocast its cast, which is not counted here), the phase form
+        ``x`` and the derived weight, ``s**2 K'**2 / K**2`` times the parameter's size (4x at ``s = 2``,
+        ``K = 3``). The phase form wins unless the feature map is tiny next to the weight (DispNet's coarsest
+        decoder levels: 512 channels at a few pixels). Both forms compute the same function.
+        """
+        if self.scale_factor == 1:
+            return False
+        s2 = self.scale_factor**2
+        pixels = x.shape[0] * x.shape[-2] * x.shape[-1]  # per input channel
+        return pixels + self.out_channels * s2 * self.phase_kernel_size**2 < pixels * s2
 
     def _upsample(self, x: torch.Tensor) -> torch.Tensor:
-        if self.scale_factor > 1:
-            x = F.interpolate(x, scale_factor=float(self.scale_factor), mode="nearest")
-        return self.conv(x)
+        # Why the phase form: conv(interpolate(x)) makes autograd keep the s**2 times larger up-sampled input
+        # for the convolution's backward (4x the input at s = 2, 64x at s = 8). Convolving x itself, one output
+        # channel per phase, keeps x instead (plus the small derived weight), never materialises the up-sampled
+        # tensor, and costs the same FLOPs for K = 3 (fewer for larger kernels, whose taps merge).
+        if not self.uses_phases(x):
+            if self.scale_factor > 1:
+                x = F.interpolate(x, scale_factor=float(self.scale_factor), mode="nearest")
+            return self.conv(x)
+        weight, bias = self.phase_weight()
+        out = F.conv2d(x, weight, bias, padding=self.phase_kernel_size // 2)
+        # Functional, not nn.PixelShuffle, so the module tree is unchanged; it keeps channels_last.
+        return F.pixel_shuffle(out, self.scale_factor)
 
 
 def deconv_geometry(scale_factor: int) -> tuple[int, int]:
