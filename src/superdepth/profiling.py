@@ -75,7 +75,7 @@ _BY_NAME = (
 # Generic ops (elementwise, layout, unknown) take the class of the code that called them: SSIM's box means
 # are shifted slices added up, and the warp builds its sampling grid from elementwise ops.
 _BY_CALLER = (
-    ("pooling/SSIM", re.compile(r"photometric\.py\(\d+\): (ssim|_local_mean)$")),
+    ("pooling/SSIM", re.compile(r"photometric\.py\(\d+\): (ssim|_local_mean|_box_mean_forward|_box_mean_backward)$")),
     ("grid_sample/warp", re.compile(r"warp\.py\(\d+\): ")),
     ("optimizer", re.compile(r"torch/optim/|^Optimizer\.")),
 )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import torch
 import torch.nn.functional as F
 from torch import Tensor
 
@@ -18,17 +19,49 @@ def _check_image_pair(x: Tensor, y: Tensor, names: tuple[str, str]) -> None:
     check_same_shape(x, y, names)
 
 
+def _box_mean_forward(image: Tensor) -> Tensor:
+    padded = F.pad(image, (1, 1, 1, 1), mode="reflect")
+    rows = padded[..., :-2, :] + padded[..., 1:-1, :] + padded[..., 2:, :]
+    return (rows[..., :-2] + rows[..., 1:-1] + rows[..., 2:]) / 9.0
+
+
+def _box_mean_backward(grad: Tensor, shape: torch.Size) -> Tensor:
+    # The adjoint of each step, last first: a 3-tap "valid" sum's adjoint is the 3-tap sum of the zero-padded
+    # (by 2) gradient, and reflection padding's adjoint folds the padded border back onto the rows it copied.
+    grad = F.pad(grad / 9.0, (2, 2, 0, 0))
+    grad = grad[..., :-2] + grad[..., 1:-1] + grad[..., 2:]
+    grad = F.pad(grad, (0, 0, 2, 2))
+    grad = grad[..., :-2, :] + grad[..., 1:-1, :] + grad[..., 2:, :]
+    # Only the input's shape is read: a zero-stride stand-in keeps nothing of the image alive.
+    return torch.ops.aten.reflection_pad2d_backward(grad, grad.new_zeros(()).expand(shape), [1, 1, 1, 1])
+
+
+class _BoxMean(torch.autograd.Function):
+    """The 3x3 box mean with its adjoint as the backward pass. Autograd's own backward of the shifted slices
+    zero-fills and copies one full-size tensor per slice (six per mean, twelve maps per level); the adjoint
+    is two pads and four sums. It keeps nothing for the backward pass (the mean is linear)."""
+
+    @staticmethod
+    def forward(ctx, image: Tensor) -> Tensor:
+        ctx.shape = image.shape
+        return _box_mean_forward(image)
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> Tensor:
+        return _box_mean_backward(grad, ctx.shape)
+
+
 def _local_mean(image: Tensor) -> Tensor:
     """3x3 box mean with reflection padding (the border pixel is not repeated); keeps (H, W).
 
     Written as sums of shifted slices (rows, then columns) rather than ``F.avg_pool2d(kernel_size=3,
     stride=1)``: the same sums up to float rounding (~1e-7), but on the CPU about 4x faster forward and 2x
     forward + backward (measured at 16 x 3 x 64 x 192, one thread), and SSIM was the largest cost of a
-    pose-stage training step.
+    pose-stage training step. The backward pass is the sums' adjoint (:class:`_BoxMean`), the same values
+    (gradcheck in float64): a mean, a product and a sum, forward + backward on 4 x 3 x 192 x 512 float32, took
+    168 ms against 232 ms through the slices' autograd (median of 7, 2 threads, 2026-12-17, machine under load).
     """
-    padded = F.pad(image, (1, 1, 1, 1), mode="reflect")
-    rows = padded[..., :-2, :] + padded[..., 1:-1, :] + padded[..., 2:, :]
-    return (rows[..., :-2] + rows[..., 1:-1] + rows[..., 2:]) / 9.0
+    return _BoxMean.apply(image)
 
 
 def local_moments(x: Tensor) -> tuple[Tensor, Tensor]:
