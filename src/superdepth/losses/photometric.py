@@ -103,6 +103,72 @@ def ssim(x: Tensor, y: Tensor, x_moments: tuple[Tensor, Tensor] | None = None) -
     return numerator / denominator
 
 
+def _ssim_parts(target: Tensor, reconstruction: Tensor, mu_x: Tensor, sigma_x: Tensor) -> tuple[Tensor, ...]:
+    """SSIM's per-pixel pieces, written in place where a fresh tensor allows (no graph is recorded here):
+    ``mu_y``, the numerator's factors ``a = 2 mu_x mu_y + C1`` and ``b = 2 sigma_xy + C2``, the denominator's
+    ``c = mu_x^2 + mu_y^2 + C1`` and ``d = sigma_x + sigma_y + C2``, ``c * d`` and SSIM ``a b / (c d)``."""
+    mu_y = _box_mean_forward(reconstruction)
+    sigma_y = _box_mean_forward(reconstruction * reconstruction).sub_(mu_y * mu_y)
+    sigma_xy = _box_mean_forward(target * reconstruction).sub_(mu_x * mu_y)
+    a = (2.0 * mu_x).mul_(mu_y).add_(SSIM_C1)
+    b = sigma_xy.mul_(2.0).add_(SSIM_C2)
+    c = torch.addcmul(mu_x * mu_x, mu_y, mu_y).add_(SSIM_C1)
+    d = sigma_y.add_(sigma_x).add_(SSIM_C2)
+    cd = c * d
+    return mu_y, a, b, c, d, cd, a * b / cd
+
+
+class _PhotometricError(torch.autograd.Function):
+    """:func:`photometric_error` for a reconstruction that needs a gradient (and a target that does not), with a
+    hand-written backward pass: autograd's through the composite ops keeps about a dozen image-sized maps per
+    call and runs one kernel per op and its derivative; this keeps seven and runs fewer, in place where it can.
+
+    Backward, with ``g`` the upstream gradient over the channels and ``s`` SSIM: the clipped ``(1 - s) / 2``
+    passes ``-alpha g / 2`` where it is inside [0, 1] (torch's clamp rule); ``s = a b / (c d)`` gives
+    ``ds a``, ``ds b``, ``ds c``, ``ds d``; ``mu_y``, ``E[y^2]`` and ``E[x y]`` collect them
+    (``d mu_y = 2 (mu_x (da - db) + mu_y (dc - dd))``, ``d E[y^2] = dd``, ``d E[x y] = 2 db``), the box mean's
+    adjoint takes each back to the pixels, and the L1 term adds ``(1 - alpha) g sign(y - x)``.
+    """
+
+    @staticmethod
+    def forward(ctx, target: Tensor, reconstruction: Tensor, mu_x: Tensor, sigma_x: Tensor, alpha: float) -> Tensor:
+        parts = _ssim_parts(target, reconstruction, mu_x, sigma_x)
+        ctx.alpha = alpha
+        ctx.save_for_backward(target, reconstruction, mu_x, *parts)
+        dissimilarity = (1.0 - parts[-1]).mul_(0.5).clamp_(0.0, 1.0).mean(dim=1, keepdim=True)
+        l1 = (target - reconstruction).abs_().mean(dim=1, keepdim=True)
+        return dissimilarity.mul_(alpha).add_(l1, alpha=1.0 - alpha)
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> tuple[Tensor | None, ...]:
+        target, reconstruction, mu_x, mu_y, a, b, c, d, cd, s = ctx.saved_tensors
+        alpha = ctx.alpha
+        grad = grad / target.shape[1]  # the mean over the channels
+        half = (1.0 - s).mul_(0.5)
+        d_s = (grad * (-0.5 * alpha)) * ((half >= 0.0) & (half <= 1.0))
+        d_s_over_cd = d_s / cd
+        d_a, d_b = d_s_over_cd * b, d_s_over_cd * a
+        d_s_s = d_s * s
+        d_c, d_d = -d_s_s / c, -d_s_s / d
+        d_mu_y = (mu_x * (d_a - d_b)).addcmul_(mu_y, d_c - d_d).mul_(2.0)
+        shape = reconstruction.shape
+        d_y = _box_mean_backward(d_mu_y, shape)
+        d_y.addcmul_(reconstruction, _box_mean_backward(d_d, shape), value=2.0)
+        d_y.addcmul_(target, _box_mean_backward(d_b, shape), value=2.0)
+        d_y.add_(torch.sign(reconstruction - target) * grad, alpha=1.0 - alpha)
+        return None, d_y, None, None, None
+
+
+def _fused_applies(target: Tensor, reconstruction: Tensor, moments: tuple[Tensor, Tensor] | None) -> bool:
+    # The fused path differentiates with respect to the reconstruction only: anything else that needs a gradient
+    # (a learned target, moments in a graph) takes the composite ops, as do images too small for the box mean.
+    if not (torch.is_grad_enabled() and reconstruction.requires_grad) or target.requires_grad:
+        return False
+    if moments is not None and any(m.requires_grad for m in moments):
+        return False
+    return target.shape[-2] >= 2 and target.shape[-1] >= 2
+
+
 def photometric_error(
     target: Tensor, reconstruction: Tensor, alpha: float, target_moments: tuple[Tensor, Tensor] | None = None
 ) -> Tensor:
@@ -125,6 +191,9 @@ def photometric_error(
     if not 0.0 <= alpha <= 1.0:
         raise ValueError(f"alpha must lie in [0, 1], got {alpha}")
     _check_image_pair(target, reconstruction, ("target", "reconstruction"))
+    if alpha > 0.0 and _fused_applies(target, reconstruction, target_moments):
+        mu_x, sigma_x = local_moments(target) if target_moments is None else target_moments
+        return _PhotometricError.apply(target, reconstruction, mu_x, sigma_x, float(alpha))
     l1 = (target - reconstruction).abs().mean(dim=1, keepdim=True)
     if alpha == 0.0:
         # Skips SSIM entirely, which also lets alpha = 0 work on images smaller than 2x2.
