@@ -83,3 +83,15 @@ def test_the_fused_error_keeps_fewer_maps_for_backward():
     fused = kept(lambda r: photometric_error(target, r, 0.85, moments))
     composite = kept(lambda r: _composite(target, r, 0.85, moments))
     assert fused <= 7 * image_bytes < composite, (fused / image_bytes, composite / image_bytes)
+
+
+def test_autocast_leaves_the_fused_error_in_float32():
+    # The loss runs inside the training step's bf16 autocast region: nothing of the error may drop to bf16.
+    target, reconstruction = torch.rand(2, 3, 8, 8), torch.rand(2, 3, 8, 8, requires_grad=True)
+    plain = photometric_error(target, reconstruction, 0.85)
+    (plain_grad,) = torch.autograd.grad(plain.sum(), reconstruction)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        autocast = photometric_error(target, reconstruction, 0.85)
+        (autocast_grad,) = torch.autograd.grad(autocast.sum(), reconstruction)
+    assert autocast.dtype == torch.float32
+    assert torch.equal(autocast, plain) and torch.equal(autocast_grad, plain_grad)
