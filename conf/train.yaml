@@ -30,6 +30,13 @@ checkpoint_every_n_steps: null
 progress_bar: true
 # Also evaluate the best constant-depth predictor on the test split (recorded in metrics.json).
 report_baseline: true
+# glibc malloc on Linux (superdepth.host_malloc): serve tensors up to 32 MiB from the heap and keep up to 2 GiB of
+# freed memory between steps, instead of a fresh mmap per large tensor that the kernel zeroes again every step
+# (docs/training.md has the measurement). null keeps glibc's defaults; ignored where the C library is not glibc.
+host_malloc:
+  mmap_threshold_mb: 32
+  trim_threshold_mb: 2047
+  top_pad_mb: 64
 
 hydra:
   run:

@@ -359,3 +359,4 @@ def test_the_loss_recomputation_is_a_setting_of_the_step_and_of_the_command_line
     assert bench_cli.main([*argv, "--recompute-photometric", "off", "on", "--no-peak", "--out", str(tmp_path)]) == 0
     settings = [payload for flag, payload in canned if flag == "--one"]
     assert [s["recompute_photometric"] for s in settings] == [False, True]
+    assert all(s["host_malloc"] for s in settings)  # by default as training sets glibc's malloc

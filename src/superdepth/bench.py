@@ -267,11 +267,15 @@ def measure(
     checkpoint_encoder: bool = False,
     recompute_photometric: bool = False,
     onnx: bool = False,
+    host_malloc: bool = False,
 ) -> dict[str, Any]:
     """One setting, in this process: train and inference times, peak memory, the train step's FLOPs. With
     ``compile`` the first train and inference calls (which compile) are reported as ``compile_s`` and
     ``infer_compile_s`` and never timed as steps. ``onnx`` (CPU): also the latency of the same network exported
-    to ONNX under onnxruntime (:func:`onnx_latency`), measured after the peak memory is read."""
+    to ONNX under onnxruntime (:func:`onnx_latency`), measured after the peak memory is read. ``host_malloc``:
+    glibc's allocator set as training sets it (``host_malloc`` of ``conf/train.yaml``), before anything is built."""
+    if host_malloc:
+        _tune_host_malloc_as_training()
     setting = dict(
         upsampler=upsampler,
         width=width,
@@ -326,6 +330,7 @@ def measure(
         "compile": compile,
         "checkpoint_encoder": checkpoint_encoder,
         "recompute_photometric": recompute_photometric,
+        "host_malloc": host_malloc,
         "compile_s": compile_s,
         "infer_compile_s": infer_compile_s,
         "train_images_per_s": batch / train_s,
@@ -339,6 +344,17 @@ def measure(
         "train_gflop_per_s": flops["total"] / train_s / _GIGA,
         "train_step_flops_by_op": flops["by_op"],
     }
+
+
+def _tune_host_malloc_as_training() -> None:
+    from omegaconf import OmegaConf
+
+    from superdepth.config import CONF_DIR
+    from superdepth.host_malloc import tune_glibc_malloc
+
+    settings = OmegaConf.load(CONF_DIR / "train.yaml").get("host_malloc")
+    if settings is not None:
+        tune_glibc_malloc(**OmegaConf.to_container(settings))
 
 
 def reset_peak_memory(device: str) -> bool:
@@ -467,6 +483,8 @@ def markdown(rows: list[dict[str, Any]], machine: str, peaks: dict[str, dict[str
             upsampler += ", encoder checkpointing"
         if r.get("recompute_photometric"):
             upsampler += ", photometric recomputed"
+        if r.get("host_malloc"):
+            upsampler += ", malloc tuned"
         if r.get("compile"):
             upsampler += f", compiled in {r['compile_s']:.0f} s"
         lines.append(

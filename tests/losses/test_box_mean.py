@@ -46,10 +46,11 @@ class _Ops(TorchDispatchMode):
         return func(*args, **(kwargs or {}))
 
 
-def test_the_backward_pass_is_the_adjoint_not_one_zero_filled_tensor_per_slice():
+def test_the_backward_pass_is_the_adjoint_without_zero_filled_or_padded_copies():
     image = torch.rand(1, 3, 16, 16, requires_grad=True)
     out = _local_mean(image)
     with _Ops() as ops:
         out.backward(torch.ones_like(out))
-    assert "aten.slice_backward" not in ops.names and "aten.reflection_pad2d_backward" in ops.names
-    assert ops.names.count("aten.add") + ops.names.count("aten.add_") <= 6, ops.names
+    # No per-slice zero-filled gradient, and no padded copy either: two copies and in-place sums.
+    assert not {"aten.slice_backward", "aten.fill_", "aten.constant_pad_nd", "aten.zeros"} & set(ops.names), ops.names
+    assert ops.names.count("aten.clone") == 2, ops.names

@@ -97,6 +97,13 @@ def main(argv: list[str] | None = None) -> int:
         help="the loss recomputes its photometric maps in backward (model.stereo_loss.recompute_photometric)",
     )
     parser.add_argument(
+        "--host-malloc",
+        nargs="+",
+        default=["on"],
+        choices=["off", "on"],
+        help="glibc malloc as training sets it (host_malloc of conf/train.yaml; default on); 'off on': both",
+    )
+    parser.add_argument(
         "--onnx",
         action="store_true",
         help="also time the network exported to ONNX under onnxruntime (CPU; needs superdepth[export])",
@@ -151,18 +158,20 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--resolutions: {resolution!r} is not WIDTHxHEIGHT")
         for upsampler in args.upsamplers:
             for precision in args.precisions:
-                for cl, compiled, recompute, photometric in (
-                    (c, k, r, f)
+                for cl, compiled, recompute, photometric, malloc in (
+                    (c, k, r, f, m)
                     for c in args.channels_last
                     for k in args.compile
                     for r in args.checkpoint_encoder
                     for f in args.recompute_photometric
+                    for m in args.host_malloc
                 ):
                     settings.append(
                         dict(
                             compile=compiled == "on",
                             checkpoint_encoder=recompute == "on",
                             recompute_photometric=photometric == "on",
+                            host_malloc=malloc == "on",
                             onnx=args.onnx,
                             upsampler=upsampler,
                             width=width,

@@ -25,30 +25,35 @@ def _box_mean_forward(image: Tensor) -> Tensor:
     return (rows[..., :-2] + rows[..., 1:-1] + rows[..., 2:]) / 9.0
 
 
-def _box_mean_backward(grad: Tensor, shape: torch.Size) -> Tensor:
-    # The adjoint of each step, last first: a 3-tap "valid" sum's adjoint is the 3-tap sum of the zero-padded
-    # (by 2) gradient, and reflection padding's adjoint folds the padded border back onto the rows it copied.
-    grad = F.pad(grad / 9.0, (2, 2, 0, 0))
-    grad = grad[..., :-2] + grad[..., 1:-1] + grad[..., 2:]
-    grad = F.pad(grad, (0, 0, 2, 2))
-    grad = grad[..., :-2, :] + grad[..., 1:-1, :] + grad[..., 2:, :]
-    # Only the input's shape is read: a zero-stride stand-in keeps nothing of the image alive.
-    return torch.ops.aten.reflection_pad2d_backward(grad, grad.new_zeros(()).expand(shape), [1, 1, 1, 1])
+def _box_mean_backward(grad: Tensor) -> Tensor:
+    # The adjoint of the reflection-padded 3-tap sum along one axis is the zero-padded 3-tap sum of the gradient
+    # at the same size, plus the border taps that the reflection copied: output 0 also read input 1, output n - 1
+    # also read input n - 2. In place on one fresh tensor per axis: no padded copies, no zero fills.
+    out = grad.clone()
+    out[..., 1:] += grad[..., :-1]
+    out[..., :-1] += grad[..., 1:]
+    out[..., 1] += grad[..., 0]
+    out[..., -2] += grad[..., -1]
+    rows = out.clone()
+    rows[..., 1:, :] += out[..., :-1, :]
+    rows[..., :-1, :] += out[..., 1:, :]
+    rows[..., 1, :] += out[..., 0, :]
+    rows[..., -2, :] += out[..., -1, :]
+    return rows.div_(9.0)
 
 
 class _BoxMean(torch.autograd.Function):
     """The 3x3 box mean with its adjoint as the backward pass. Autograd's own backward of the shifted slices
-    zero-fills and copies one full-size tensor per slice (six per mean, twelve maps per level); the adjoint
-    is two pads and four sums. It keeps nothing for the backward pass (the mean is linear)."""
+    zero-fills and copies one full-size tensor per slice (six per mean); the adjoint is two copies and four
+    in-place sums. It keeps nothing for the backward pass (the mean is linear)."""
 
     @staticmethod
     def forward(ctx, image: Tensor) -> Tensor:
-        ctx.shape = image.shape
         return _box_mean_forward(image)
 
     @staticmethod
     def backward(ctx, grad: Tensor) -> Tensor:
-        return _box_mean_backward(grad, ctx.shape)
+        return _box_mean_backward(grad)
 
 
 def _local_mean(image: Tensor) -> Tensor:
@@ -151,10 +156,9 @@ class _PhotometricError(torch.autograd.Function):
         d_s_s = d_s * s
         d_c, d_d = -d_s_s / c, -d_s_s / d
         d_mu_y = (mu_x * (d_a - d_b)).addcmul_(mu_y, d_c - d_d).mul_(2.0)
-        shape = reconstruction.shape
-        d_y = _box_mean_backward(d_mu_y, shape)
-        d_y.addcmul_(reconstruction, _box_mean_backward(d_d, shape), value=2.0)
-        d_y.addcmul_(target, _box_mean_backward(d_b, shape), value=2.0)
+        d_y = _box_mean_backward(d_mu_y)
+        d_y.addcmul_(reconstruction, _box_mean_backward(d_d), value=2.0)
+        d_y.addcmul_(target, _box_mean_backward(d_b), value=2.0)
         d_y.add_(torch.sign(reconstruction - target) * grad, alpha=1.0 - alpha)
         return None, d_y, None, None, None
 

@@ -260,8 +260,10 @@ class DispNet(nn.Module):
             target_size = tuple(skip.shape[-2:]) if skip is not None else tuple(image.shape[-2:])
             x = F.elu(self.decoder_upsamplers[j](x))  # not in place: a factory may return its input
             # Stride-2 convolutions round odd sizes up, so the x2 up-sampling can be one row/column
-            # larger than the skip; crop it rather than assume power-of-two sizes.
-            x = x[..., : target_size[0], : target_size[1]]
+            # larger than the skip; crop it rather than assume power-of-two sizes. Only then: even a slice that
+            # keeps every pixel costs a zero-filled full-size copy of its gradient in the backward pass.
+            if tuple(x.shape[-2:]) != target_size:
+                x = x[..., : target_size[0], : target_size[1]]
             parts = [x] if skip is None else [x, skip]
             stride = self.level_strides[j]
             if 2 * stride in self.disp_strides:

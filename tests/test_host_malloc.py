@@ -1,0 +1,75 @@
+"""glibc malloc tuning (superdepth.host_malloc, host_malloc of conf/train.yaml): large tensors stop costing fresh,
+kernel-zeroed pages every time they are allocated again."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import pytest
+from omegaconf import OmegaConf
+
+from superdepth import train
+from superdepth.errors import ConfigError
+from superdepth.host_malloc import tune_glibc_malloc
+
+from helpers import REPO_ROOT
+
+_FAULTS = textwrap.dedent(
+    """
+    import json, resource, sys
+    from superdepth.host_malloc import tune_glibc_malloc
+    took = tune_glibc_malloc() if sys.argv[1] == "tuned" else None
+    from superdepth.bench import build_step
+    # A slim DispNet's training step at 512x192, batch 2: image-sized tensors of 0.8 to 6 MiB, made and freed.
+    step = build_step("subpixel", 512, 192, 2, "bf16-mixed", True, "cpu", width_multiplier=0.25)
+    step.net.train()
+    step.step()
+    step.step()
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(2):
+        step.step()
+    faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 2
+    print(json.dumps({"took": took, "faults_per_step": faults}))
+    """
+)
+
+
+def _faults(mode: str) -> dict:
+    result = subprocess.run(
+        [sys.executable, "-c", _FAULTS, mode], capture_output=True, text=True, cwd=REPO_ROOT, check=True
+    )
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_tuned_malloc_stops_the_page_faults_of_a_training_step():
+    default, tuned = _faults("default"), _faults("tuned")
+    assert tuned["took"] is True
+    # Measured: 15 000 to 25 000 faults per step with glibc's defaults (its freed blocks go back to the kernel),
+    # 1 to 1 500 once tuned.
+    assert default["faults_per_step"] > 2000, default
+    assert tuned["faults_per_step"] < default["faults_per_step"] / 10, (default, tuned)
+
+
+@pytest.mark.parametrize("bad", [{"mmap_threshold_mb": -1}, {"trim_threshold_mb": 4096}, {"top_pad_mb": 1.5}])
+def test_values_outside_what_mallopt_takes_are_refused(bad):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        tune_glibc_malloc(**bad)
+
+
+def test_the_training_config_is_checked_and_null_leaves_the_allocator_alone(monkeypatch):
+    calls = []
+    monkeypatch.setattr(train, "tune_glibc_malloc", lambda **kwargs: calls.append(kwargs) or True)
+    train._tune_host_malloc(OmegaConf.create({"host_malloc": None}))
+    assert calls == []
+    conf = OmegaConf.load(REPO_ROOT / "conf" / "train.yaml")
+    train._tune_host_malloc(conf)
+    assert calls == [{"mmap_threshold_mb": 32, "trim_threshold_mb": 2047, "top_pad_mb": 64}]
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['arena_max'\]"):
+        train._tune_host_malloc(OmegaConf.create({"host_malloc": {"arena_max": 2}}))
+    monkeypatch.undo()
+    with pytest.raises(ConfigError, match="host_malloc: trim_threshold_mb"):
+        train._tune_host_malloc(OmegaConf.create({"host_malloc": {"trim_threshold_mb": 9999}}))
