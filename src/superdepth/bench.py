@@ -28,10 +28,17 @@ import platform
 import resource
 import runpy
 import statistics
+import tempfile
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
+
+from omegaconf import OmegaConf
+
+from superdepth.extras import require
+from superdepth.host_malloc import tune_glibc_malloc
 
 __all__ = [
     "PEAK_CONV_SHAPE",
@@ -347,10 +354,7 @@ def measure(
 
 
 def _tune_host_malloc_as_training() -> None:
-    from omegaconf import OmegaConf
-
-    from superdepth.config import CONF_DIR
-    from superdepth.host_malloc import tune_glibc_malloc
+    from superdepth.config import CONF_DIR  # imports torch (~1.2 s), which `bench --help` does without
 
     settings = OmegaConf.load(CONF_DIR / "train.yaml").get("host_malloc")
     if settings is not None:
@@ -399,15 +403,10 @@ def onnx_latency(net: Any, images: Any, steps: int, warmup: int) -> float:
     of ``steps`` calls after ``warmup``. A compiled ``net`` is exported through its original module; the
     weights are the same tensors. The exported graph's output is checked against ``net``'s in float32 first."""
     # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
-    import tempfile
-    import warnings
-
     import torch
-    from omegaconf import OmegaConf
 
-    from superdepth.config import CONF_DIR
+    from superdepth.config import CONF_DIR  # imports torch: same reason
     from superdepth.export import FinestDisparity, _check  # imports torch: same reason
-    from superdepth.extras import require
 
     onnxruntime = require("onnxruntime", "export", "superdepth-bench --onnx")
     require("onnx", "export", "superdepth-bench --onnx")
