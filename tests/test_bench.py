@@ -98,6 +98,23 @@ def _row(setting):
     }
 
 
+# One setting of the command line: the sub-pixel net at 128x64, bf16, channels_last.
+SUBPIXEL_128X64 = [
+    "--resolutions",
+    "128x64",
+    "--upsamplers",
+    "subpixel",
+    "--precisions",
+    "bf16-mixed",
+    "--channels-last",
+    "on",
+]
+
+
+def _no_peak(out):
+    return ["--no-peak", "--out", str(out)]
+
+
 @pytest.fixture
 def canned(monkeypatch):
     calls = []
@@ -112,17 +129,7 @@ def canned(monkeypatch):
 
 def test_the_table_and_json_carry_the_peak_and_each_rows_fraction_of_it(canned, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    argv = [
-        "--resolutions",
-        "128x64",
-        "--upsamplers",
-        "subpixel",
-        "--precisions",
-        "bf16-mixed",
-        "--channels-last",
-        "on",
-    ]
-    assert bench_cli.main([*argv, "--peak-matmul-size", "8", "--peak-conv-shape", "1x4x8x8"]) == 0
+    assert bench_cli.main([*SUBPIXEL_128X64, "--peak-matmul-size", "8", "--peak-conv-shape", "1x4x8x8"]) == 0
     assert canned[0] == (
         "--peak",
         {"device": canned[0][1]["device"], "matmul_size": 8, "conv_shape": [1, 4, 8, 8], "reps": 5, "warmup": 2},
@@ -313,19 +320,7 @@ def test_the_onnx_graph_timed_is_checked_against_the_network(monkeypatch):
 
 
 def test_the_command_line_crosses_encoder_checkpointing_and_passes_onnx(canned, tmp_path):
-    argv = [
-        "--resolutions",
-        "128x64",
-        "--upsamplers",
-        "subpixel",
-        "--precisions",
-        "bf16-mixed",
-        "--channels-last",
-        "on",
-    ]
-    assert (
-        bench_cli.main([*argv, "--checkpoint-encoder", "off", "on", "--onnx", "--no-peak", "--out", str(tmp_path)]) == 0
-    )
+    assert bench_cli.main([*SUBPIXEL_128X64, "--checkpoint-encoder", "off", "on", "--onnx", *_no_peak(tmp_path)]) == 0
     settings = [payload for flag, payload in canned if flag == "--one"]
     assert [s["checkpoint_encoder"] for s in settings] == [False, True] and all(s["onnx"] for s in settings)
     assert "| onnxruntime ms/img |" in (tmp_path / "bench.md").read_text()
@@ -346,17 +341,7 @@ def test_the_peak_memory_window_forgets_what_came_before_it():
 def test_the_loss_recomputation_is_a_setting_of_the_step_and_of_the_command_line(canned, tmp_path):
     assert bench.build_step(**TINY, device="cpu", recompute_photometric=True).loss_fn.recompute_photometric
     assert not bench.build_step(**TINY, device="cpu").loss_fn.recompute_photometric
-    argv = [
-        "--resolutions",
-        "128x64",
-        "--upsamplers",
-        "subpixel",
-        "--precisions",
-        "bf16-mixed",
-        "--channels-last",
-        "on",
-    ]
-    assert bench_cli.main([*argv, "--recompute-photometric", "off", "on", "--no-peak", "--out", str(tmp_path)]) == 0
+    assert bench_cli.main([*SUBPIXEL_128X64, "--recompute-photometric", "off", "on", *_no_peak(tmp_path)]) == 0
     settings = [payload for flag, payload in canned if flag == "--one"]
     assert [s["recompute_photometric"] for s in settings] == [False, True]
     assert all(s["host_malloc"] for s in settings)  # by default as training sets glibc's malloc

@@ -9,13 +9,20 @@ import sys
 import textwrap
 
 import pytest
+from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from superdepth import train
+from superdepth import bench, host_malloc, train
 from superdepth.errors import ConfigError
-from superdepth.host_malloc import tune_glibc_malloc
+from superdepth.host_malloc import tune_from_config, tune_glibc_malloc
 
 from helpers import REPO_ROOT
+
+
+def compose_train(overrides: list[str]):
+    with initialize_config_dir(config_dir=str(REPO_ROOT / "conf"), version_base="1.3"):
+        return compose("train", overrides=overrides)
+
 
 _FAULTS = textwrap.dedent(
     """
@@ -62,14 +69,26 @@ def test_values_outside_what_mallopt_takes_are_refused(bad):
 
 def test_the_training_config_is_checked_and_null_leaves_the_allocator_alone(monkeypatch):
     calls = []
-    monkeypatch.setattr(train, "tune_glibc_malloc", lambda **kwargs: calls.append(kwargs) or True)
-    train._tune_host_malloc(OmegaConf.create({"host_malloc": None}))
-    assert calls == []
+    monkeypatch.setattr(host_malloc, "tune_glibc_malloc", lambda **kwargs: calls.append(kwargs) or True)
+    assert tune_from_config(None) is None and calls == []
     conf = OmegaConf.load(REPO_ROOT / "conf" / "train.yaml")
-    train._tune_host_malloc(conf)
+    assert tune_from_config(conf.host_malloc) is True
     assert calls == [{"mmap_threshold_mb": 32, "trim_threshold_mb": 2047, "top_pad_mb": 64}]
     with pytest.raises(ConfigError, match=r"unknown key\(s\) \['arena_max'\]"):
-        train._tune_host_malloc(OmegaConf.create({"host_malloc": {"arena_max": 2}}))
+        tune_from_config(OmegaConf.create({"arena_max": 2}))
+    with pytest.raises(ConfigError, match=r"host_malloc=16: must be null or a mapping"):
+        tune_from_config(16)
     monkeypatch.undo()
-    with pytest.raises(ConfigError, match="host_malloc: trim_threshold_mb"):
-        train._tune_host_malloc(OmegaConf.create({"host_malloc": {"trim_threshold_mb": 9999}}))
+    with pytest.raises(ConfigError, match="conf/train.yaml: host_malloc: trim_threshold_mb"):
+        tune_from_config({"trim_threshold_mb": 9999}, key="conf/train.yaml: host_malloc")
+
+
+def test_training_and_the_bench_both_apply_the_configs_host_malloc(monkeypatch, tmp_path):
+    """Both readers of conf/train.yaml's host_malloc go through the one checked path, before anything is written."""
+    seen = []
+    monkeypatch.setattr(host_malloc, "tune_glibc_malloc", lambda **kwargs: seen.append(kwargs) or True)
+    bench._tune_host_malloc_as_training()
+    assert seen == [{"mmap_threshold_mb": 32, "trim_threshold_mb": 2047, "top_pad_mb": 64}]
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['arena_max'\]"):
+        train.run(compose_train(["+host_malloc.arena_max=2"]), run_dir=tmp_path / "run")
+    assert not (tmp_path / "run").exists()

@@ -38,7 +38,7 @@ from typing import Any
 from omegaconf import OmegaConf
 
 from superdepth.extras import require
-from superdepth.host_malloc import tune_glibc_malloc
+from superdepth.host_malloc import tune_from_config
 
 __all__ = [
     "PEAK_CONV_SHAPE",
@@ -356,9 +356,7 @@ def measure(
 def _tune_host_malloc_as_training() -> None:
     from superdepth.config import CONF_DIR  # imports torch (~1.2 s), which `bench --help` does without
 
-    settings = OmegaConf.load(CONF_DIR / "train.yaml").get("host_malloc")
-    if settings is not None:
-        tune_glibc_malloc(**OmegaConf.to_container(settings))
+    tune_from_config(OmegaConf.load(CONF_DIR / "train.yaml").get("host_malloc"), key="conf/train.yaml: host_malloc")
 
 
 def reset_peak_memory(device: str) -> bool:
@@ -406,7 +404,7 @@ def onnx_latency(net: Any, images: Any, steps: int, warmup: int) -> float:
     import torch
 
     from superdepth.config import CONF_DIR  # imports torch: same reason
-    from superdepth.export import FinestDisparity, _check  # imports torch: same reason
+    from superdepth.export import FinestDisparity, check_exported_output  # imports torch: same reason
 
     onnxruntime = require("onnxruntime", "export", "superdepth-bench --onnx")
     require("onnx", "export", "superdepth-bench --onnx")
@@ -434,7 +432,9 @@ def onnx_latency(net: Any, images: Any, steps: int, warmup: int) -> float:
         # The graph timed is the network's: checked once, as superdepth-export checks the files it writes.
         with torch.no_grad():
             expected = exported(images.float())
-        _check("bench ONNX graph", torch.from_numpy(session.run(None, feed)[0]), expected, atol=1e-4, rtol=1e-3)
+        check_exported_output(
+            "bench ONNX graph", torch.from_numpy(session.run(None, feed)[0]), expected, atol=1e-4, rtol=1e-3
+        )
         seconds = _median_time(lambda: session.run(None, feed), "cpu", steps, warmup)
     return 1000.0 * seconds / images.shape[0]
 

@@ -41,6 +41,7 @@ from superdepth.weights import read_weights, write_weights
 
 __all__ = [
     "FinestDisparity",
+    "check_exported_output",
     "export",
 ]
 
@@ -76,7 +77,11 @@ def _max_errors(got: torch.Tensor, want: torch.Tensor) -> dict[str, float]:
     return {"max_abs": float(diff.max()), "max_rel": float((diff / want.abs().clamp_min(1e-6)).max())}
 
 
-def _check(name: str, got: torch.Tensor, want: torch.Tensor, atol: float, rtol: float) -> dict[str, float]:
+def check_exported_output(
+    name: str, got: torch.Tensor, want: torch.Tensor, atol: float, rtol: float
+) -> dict[str, float]:
+    """The max abs / rel errors of an exported model's output ``got`` against PyTorch's ``want``; a RuntimeError
+    naming ``name`` (the file or graph) where they differ beyond ``atol`` / ``rtol`` (``torch.allclose``)."""
     errors = _max_errors(got, want)
     if not torch.allclose(got.float(), want.float(), atol=atol, rtol=rtol):
         raise RuntimeError(
@@ -134,7 +139,10 @@ def _export_weights(
     with torch.no_grad():
         expected, got = module.predict_disparity(probes), reloaded.predict_disparity(probes)
     atol, rtol = (float(cfg.half_atol), float(cfg.half_rtol)) if half else (report["atol"], report["rtol"])
-    report["files"][str(path)] = {**_check(str(path), got, expected, atol, rtol), "bytes": path.stat().st_size}
+    report["files"][str(path)] = {
+        **check_exported_output(str(path), got, expected, atol, rtol),
+        "bytes": path.stat().st_size,
+    }
     log.info("wrote %s (%.1f MB%s)", path, path.stat().st_size / 1e6, ", float16" if half else "")
 
 
@@ -163,7 +171,7 @@ def _export_variants(
             )
             session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
             got = torch.from_numpy(session.run(None, {"image": probes.numpy()})[0])
-            report["files"][str(path)] = _check(str(path), got, expected, atol, rtol)
+            report["files"][str(path)] = check_exported_output(str(path), got, expected, atol, rtol)
         if "torchscript" in cfg.formats:
             path = output_dir / f"superdepth_{variant}.pt"
             with torch.no_grad():
@@ -171,7 +179,7 @@ def _export_variants(
             traced.save(str(path))
             with torch.no_grad():
                 got = torch.jit.load(str(path), map_location="cpu")(probes)
-            report["files"][str(path)] = _check(str(path), got, expected, atol, rtol)
+            report["files"][str(path)] = check_exported_output(str(path), got, expected, atol, rtol)
         log.info("exported %s variant", variant)
 
 

@@ -19,8 +19,12 @@ import ctypes
 import ctypes.util
 import logging
 import sys
+from collections.abc import Mapping
+from typing import Any
 
-__all__ = ["tune_glibc_malloc"]
+from superdepth.errors import ConfigError
+
+__all__ = ["HOST_MALLOC_KEYS", "tune_from_config", "tune_glibc_malloc"]
 
 log = logging.getLogger(__name__)
 
@@ -30,6 +34,9 @@ _M_TOP_PAD = -2
 _M_MMAP_THRESHOLD = -3
 _MIB = 2**20
 _INT_MAX = 2**31 - 1  # mallopt takes a C int
+
+# The keys of the training config's ``host_malloc`` mapping: tune_glibc_malloc's keywords.
+HOST_MALLOC_KEYS = ("mmap_threshold_mb", "trim_threshold_mb", "top_pad_mb")
 
 
 def _libc() -> ctypes.CDLL | None:
@@ -66,3 +73,20 @@ def tune_glibc_malloc(mmap_threshold_mb: int = 32, trim_threshold_mb: int = 2047
     if refused:
         log.warning("glibc's mallopt refused %s; the allocator keeps its defaults for those", ", ".join(refused))
     return not refused
+
+
+def tune_from_config(settings: Any, key: str = "host_malloc") -> bool | None:
+    """Apply a config's ``host_malloc`` value: null leaves the allocator alone (None), a mapping of
+    :data:`HOST_MALLOC_KEYS` goes to :func:`tune_glibc_malloc` (its answer). Anything else, an unknown key or a
+    value mallopt cannot take is a :class:`~superdepth.errors.ConfigError` that names ``key``."""
+    if settings is None:
+        return None
+    if not isinstance(settings, Mapping):  # DictConfig is a Mapping
+        raise ConfigError(f"{key}={settings!r}: must be null or a mapping of {list(HOST_MALLOC_KEYS)}")
+    unknown = sorted(set(settings) - set(HOST_MALLOC_KEYS))
+    if unknown:
+        raise ConfigError(f"{key}: unknown key(s) {unknown}; expected {list(HOST_MALLOC_KEYS)}")
+    try:
+        return tune_glibc_malloc(**{name: settings[name] for name in settings})
+    except ValueError as error:
+        raise ConfigError(f"{key}: {error}") from None

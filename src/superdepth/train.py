@@ -53,7 +53,7 @@ from superdepth.checkpoint import (
 from superdepth.checkpoint_io import AtomicCheckpointIO, choose_resume_checkpoint, remove_stale_partials
 from superdepth.config import check_train_config, config_summary, quiet_known_warnings
 from superdepth.errors import ConfigError
-from superdepth.host_malloc import tune_glibc_malloc
+from superdepth.host_malloc import tune_from_config
 from superdepth.report import constant_depth_baseline, print_run_summary
 from superdepth.run_folder import check_fresh_run_folder, hold_run_folder, is_global_rank_zero, requeued_resume
 
@@ -61,7 +61,6 @@ __all__ = ["run"]
 
 log = logging.getLogger(__name__)
 
-HOST_MALLOC_KEYS = ("mmap_threshold_mb", "trim_threshold_mb", "top_pad_mb")
 
 # The loggers whose package superdepth does not install, and the extra of superdepth that does.
 OPTIONAL_LOGGER_PACKAGES = {
@@ -98,7 +97,7 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
     _quiet_lightning_adverts()
     check_train_config(cfg)
     _check_loggers_and_callbacks(cfg)
-    _tune_host_malloc(cfg)
+    tune_from_config(cfg.get("host_malloc"))  # before the big allocations; null keeps glibc's defaults
     if run_dir is None:
         if not HydraConfig.initialized():
             raise ValueError("run(cfg) outside a Hydra app needs run_dir=, the folder to write the run into")
@@ -117,21 +116,6 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
             if ckpt_path in (None, ""):
                 check_fresh_run_folder(run_dir, overwrite=bool(cfg.get("overwrite")))
         return _fit_and_test(cfg, run_dir, ckpt_path)
-
-
-def _tune_host_malloc(cfg: DictConfig) -> None:
-    settings = cfg.get("host_malloc")
-    if settings is None:
-        return
-    if not isinstance(settings, DictConfig):
-        raise ConfigError(f"host_malloc={settings!r}: must be null or a mapping of {list(HOST_MALLOC_KEYS)}")
-    unknown = sorted(set(settings) - set(HOST_MALLOC_KEYS))
-    if unknown:
-        raise ConfigError(f"host_malloc: unknown key(s) {unknown}; expected {list(HOST_MALLOC_KEYS)}")
-    try:
-        tune_glibc_malloc(**{key: settings[key] for key in settings})
-    except ValueError as error:
-        raise ConfigError(f"host_malloc: {error}") from None
 
 
 def _fit_and_test(cfg: DictConfig, run_dir: Path, ckpt_path: Any) -> dict[str, Any]:

@@ -8,6 +8,7 @@ Two sub-commands, given first: ``profile`` (:mod:`superdepth.profiling`, ``make 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import subprocess
 import sys
@@ -30,6 +31,27 @@ from superdepth.extras import require
 __all__ = ["SUBCOMMANDS", "main"]
 
 SUBCOMMANDS = ("profile", "time-to-accuracy")
+
+# The on/off settings a run crosses, by bench.measure's keyword (the flag is its dashed form): default values, help.
+SWITCHES = {
+    "channels_last": (["off", "on"], "channels_last memory format of the net and its inputs; 'off on': both"),
+    "compile": (["off"], "torch.compile the net and loss (as model.compile=true); 'off on' measures both"),
+    "checkpoint_encoder": (
+        ["off"],
+        "DispNet's encoder activation checkpointing (model.depth_net.checkpoint_encoder); 'off on' measures both",
+    ),
+    "recompute_photometric": (
+        ["off"],
+        "the loss recomputes its photometric maps in backward (model.stereo_loss.recompute_photometric)",
+    ),
+    "host_malloc": (["on"], "glibc malloc as training sets it (host_malloc of conf/train.yaml); 'off on': both"),
+}
+
+
+def _switch(parser: argparse.ArgumentParser, key: str, default: list[str], help_text: str) -> None:
+    """An on/off setting that takes one or both values (``--compile off on`` measures both)."""
+    flag = "--" + key.replace("_", "-")
+    parser.add_argument(flag, dest=key, nargs="+", default=list(default), choices=["off", "on"], help=help_text)
 
 
 def _shape(text: str) -> tuple[int, int, int, int]:
@@ -74,35 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resolutions", nargs="+", default=["512x192", "1024x384"])
     parser.add_argument("--upsamplers", nargs="+", default=list(UPSAMPLERS), choices=UPSAMPLERS)
     parser.add_argument("--precisions", nargs="+", default=["32-true", "bf16-mixed"], choices=["32-true", "bf16-mixed"])
-    parser.add_argument("--channels-last", nargs="+", default=["off", "on"], choices=["off", "on"])
-    parser.add_argument(
-        "--compile",
-        nargs="+",
-        default=["off"],
-        choices=["off", "on"],
-        help="torch.compile the net and loss (as model.compile=true); 'off on' measures both",
-    )
-    parser.add_argument(
-        "--checkpoint-encoder",
-        nargs="+",
-        default=["off"],
-        choices=["off", "on"],
-        help="DispNet's encoder activation checkpointing (model.depth_net.checkpoint_encoder); 'off on' measures both",
-    )
-    parser.add_argument(
-        "--recompute-photometric",
-        nargs="+",
-        default=["off"],
-        choices=["off", "on"],
-        help="the loss recomputes its photometric maps in backward (model.stereo_loss.recompute_photometric)",
-    )
-    parser.add_argument(
-        "--host-malloc",
-        nargs="+",
-        default=["on"],
-        choices=["off", "on"],
-        help="glibc malloc as training sets it (host_malloc of conf/train.yaml; default on); 'off on': both",
-    )
+    for key, (default, help_text) in SWITCHES.items():
+        _switch(parser, key, default, help_text)
     parser.add_argument(
         "--onnx",
         action="store_true",
@@ -158,27 +153,17 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--resolutions: {resolution!r} is not WIDTHxHEIGHT")
         for upsampler in args.upsamplers:
             for precision in args.precisions:
-                for cl, compiled, recompute, photometric, malloc in (
-                    (c, k, r, f, m)
-                    for c in args.channels_last
-                    for k in args.compile
-                    for r in args.checkpoint_encoder
-                    for f in args.recompute_photometric
-                    for m in args.host_malloc
-                ):
+                for values in itertools.product(*(getattr(args, key) for key in SWITCHES)):
+                    switches = {key: value == "on" for key, value in zip(SWITCHES, values, strict=True)}
                     settings.append(
                         dict(
-                            compile=compiled == "on",
-                            checkpoint_encoder=recompute == "on",
-                            recompute_photometric=photometric == "on",
-                            host_malloc=malloc == "on",
+                            **switches,
                             onnx=args.onnx,
                             upsampler=upsampler,
                             width=width,
                             height=height,
                             batch=args.batch,
                             precision=precision,
-                            channels_last=cl == "on",
                             steps=args.steps,
                             warmup=args.warmup,
                             device=device,
