@@ -203,3 +203,35 @@ def test_disparities_leave_bfloat16_autocast_in_float32_with_fine_steps(upsample
         assert disparity.dtype == torch.float32
         on_bf16_grid = (disparity == disparity.to(torch.bfloat16).float()).float().mean().item()
         assert on_bf16_grid < 0.2, on_bf16_grid
+
+
+@pytest.mark.parametrize("resolution", ["full", "native"])
+def test_channels_last_decoder_levels_stay_channels_last_with_the_fed_disparity(resolution: str) -> None:
+    """A one-channel fed disparity with NCHW strides made torch.cat return NCHW, which each decoder convolution
+    then converted back: every level's input must be channels_last when the network is."""
+    net = DispNet("subpixel", disp_resolution=resolution, width_multiplier=TINY).to(memory_format=torch.channels_last)
+    layouts = []
+    for conv in net.decoder_convs:
+        conv.register_forward_pre_hook(lambda module, args: layouts.append(args[0].stride(1) == 1))
+    image = torch.rand(2, 3, 64, 128).contiguous(memory_format=torch.channels_last)
+    channels_last = net(image)
+    assert layouts == [True] * len(net.decoder_convs)
+    reference = DispNet("subpixel", disp_resolution=resolution, width_multiplier=TINY)
+    reference.load_state_dict(net.state_dict())
+    for got, want in zip(channels_last, reference(image.contiguous()), strict=True):
+        torch.testing.assert_close(got, want, atol=1e-5, rtol=1e-5)
+
+
+def test_the_decoder_elu_is_in_place_only_on_an_up_sampler_output_that_is_new() -> None:
+    def upsample_then_sigmoid(c_in: int, c_out: int, s: int) -> nn.Module:
+        # A factory's module whose own backward reads its output (sigmoid's): an in-place ELU on it would break it.
+        return nn.Sequential(nn.Upsample(scale_factor=s), nn.Conv2d(c_in, c_out, 1), nn.Sigmoid())
+
+    torch.manual_seed(0)
+    image = torch.rand(1, 3, 64, 64)
+    net = DispNet("resize_conv", decoder_upsampler=upsample_then_sigmoid, width_multiplier=TINY)
+    assert all(not getattr(u, "output_is_new", False) for u in net.decoder_upsamplers)
+    sum(d.mean() for d in net(image)).backward()  # an in-place ELU here would fail autograd's version check
+    assert all(u.output_is_new for u in DispNet("subpixel", width_multiplier=TINY).decoder_upsamplers)
+    assert all(cls(4, 4, 2).output_is_new for cls in UPSAMPLERS.values())
+    assert not UPSAMPLERS["bilinear"](4, 4, 1).output_is_new

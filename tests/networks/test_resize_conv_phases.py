@@ -148,3 +148,32 @@ def test_state_dict_holds_only_the_convolution_and_loads_strictly() -> None:
     x = torch.rand(1, 3, 5, 6)
     with torch.no_grad():
         torch.testing.assert_close(fresh(x), module(x), rtol=0, atol=0)
+
+
+def test_without_gradients_the_phase_weight_is_computed_once_until_a_parameter_changes(monkeypatch) -> None:
+    torch.manual_seed(0)
+    module = ResizeConv(8, 4, 2).eval()
+    x = torch.rand(2, 8, 6, 5)
+    calls = []
+    phase_weight = module.phase_weight
+    monkeypatch.setattr(module, "phase_weight", lambda: calls.append(1) or phase_weight())
+    with torch.no_grad():
+        first = module(x)
+        again = module(x)
+    assert len(calls) == 1 and torch.equal(first, again)
+    with torch.no_grad():
+        module.conv.weight.mul_(2.0)  # an optimiser step or load_state_dict: in place, a new version
+        changed = module(x)
+    assert len(calls) == 2
+    expected = F.conv2d(F.interpolate(x, scale_factor=2.0), module.conv.weight, module.conv.bias, padding=1)
+    torch.testing.assert_close(changed, expected)
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
+        cast = module(x)  # autocast's dtype is another key; the kept value is what the convolution casts to
+        weight, bias = phase_weight()
+        expected = F.pixel_shuffle(F.conv2d(x.bfloat16(), weight.bfloat16(), bias.bfloat16(), padding=1), 2)
+    assert len(calls) == 3 and cast.dtype == torch.bfloat16 and torch.equal(cast, expected)
+    module.train()
+    assert module._inference_phase_weight is None  # training does not keep it
+    out = module(x)
+    out.sum().backward()
+    assert module.conv.weight.grad is not None and len(calls) == 4

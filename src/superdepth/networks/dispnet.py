@@ -97,6 +97,19 @@ def _resize_disparity(disp: torch.Tensor, from_stride: int, to_stride: int) -> t
     return F.interpolate(disp, scale_factor=float(from_stride // to_stride), mode="nearest")  # upsample_nn
 
 
+def _in_layout_of(disp: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
+    """``disp`` (B, 1, h, w) as a view with channels_last strides when ``features`` are channels_last.
+
+    ``torch.cat`` returns a contiguous (NCHW) tensor unless every input suggests channels_last, and a one-channel
+    map from ``avg_pool2d`` or ``interpolate`` has NCHW strides. Concatenated with channels_last features it made
+    the decoder convolution's input NCHW, interleaved by the cat and converted back by the convolution: two
+    copies of the level's whole input. With one channel both layouts address the same memory, so the view is free.
+    """
+    if features.is_contiguous() or not features.is_contiguous(memory_format=torch.channels_last):
+        return disp
+    return disp.squeeze(1).unsqueeze(-1).permute(0, 3, 1, 2)  # strides (h w, 1, w, 1): a view, no copy
+
+
 class DisparityBranch(nn.Module):
     """Decoder features ``(B, C, h, w)`` -> disparity ``(B, 1, h * s, w * s)`` in (0, max_disparity).
 
@@ -258,7 +271,10 @@ class DispNet(nn.Module):
         for j in range(num_levels):
             skip = skips[num_levels - 2 - j] if j < num_levels - 1 else None
             target_size = tuple(skip.shape[-2:]) if skip is not None else tuple(image.shape[-2:])
-            x = F.elu(self.decoder_upsamplers[j](x))  # not in place: a factory may return its input
+            upsampler = self.decoder_upsamplers[j]
+            # In place only on a tensor known to be new: a factory's module may return its input, or an output its
+            # own backward reads.
+            x = F.elu(upsampler(x), inplace=bool(getattr(upsampler, "output_is_new", False)))
             # Stride-2 convolutions round odd sizes up, so the x2 up-sampling can be one row/column
             # larger than the skip; crop it rather than assume power-of-two sizes. Only then: even a slice that
             # keeps every pixel costs a zero-filled full-size copy of its gradient in the backward pass.
@@ -270,7 +286,8 @@ class DispNet(nn.Module):
                 # The previous scale's disparity has output stride 2 * stride / its up-sampling factor.
                 previous_stride = 2 * stride // self.disp_scale_factors[self.disp_strides.index(2 * stride)]
                 # In the features' dtype: a float32 disparity would promote the whole concatenation.
-                parts.append(_resize_disparity(disparities[-1], previous_stride, stride).to(x.dtype))
+                fed = _resize_disparity(disparities[-1], previous_stride, stride).to(x.dtype)
+                parts.append(_in_layout_of(fed, x))
             x = self.decoder_convs[j](torch.cat(parts, dim=1))
             if stride in self.disp_strides:
                 disparities.append(next(branches)(x))

@@ -60,6 +60,12 @@ class Upsampler(nn.Module, abc.ABC):
     def _upsample(self, x: torch.Tensor) -> torch.Tensor:
         """The actual mapping, on an input whose shape has been checked."""
 
+    @property
+    def output_is_new(self) -> bool:
+        """Whether the output is always a new tensor, never ``x`` or a view of it, so a caller may modify it in
+        place (DispNet's decoder applies its ELU in place then). False unless a subclass knows better."""
+        return False
+
     def extra_repr(self) -> str:
         return f"{self.in_channels}, {self.out_channels}, scale_factor={self.scale_factor}"
 
@@ -117,6 +123,7 @@ class ResizeConv(Upsampler):
         self.conv = nn.Conv2d(in_channels, out_channels, kernel_size, padding=kernel_size // 2)
         self.kernel_size = kernel_size
         self.phase_kernel_size = 2 * -(-(kernel_size // 2) // self.scale_factor) + 1
+        self._inference_phase_weight: tuple[tuple, torch.Tensor, torch.Tensor | None] | None = None
 
     def phase_weight(self) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Weight ``(out * s**2, in, K', K')`` and bias ``(out * s**2,)`` of the low-resolution convolution.
@@ -134,6 +141,42 @@ class ResizeConv(Upsampler):
         phased = phased.permute(0, 4, 2, 1, 5, 3).reshape(c_out * s * s, c_in, k_low, k_low)
         return phased, (None if bias is None else bias.repeat_interleave(s * s))
 
+    def train(self, mode: bool = True) -> ResizeConv:
+        self._inference_phase_weight = None  # training recomputes it every step: do not hold the memory
+        return super().train(mode)
+
+    def _apply(self, fn, recurse: bool = True):  # .to(), .float(), .cuda(): new parameter values
+        self._inference_phase_weight = None
+        return super()._apply(fn, recurse)
+
+    def _frozen_phase_weight(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """:meth:`phase_weight` without gradients, kept between calls while ``conv``'s parameters are unchanged.
+
+        Inference recomputed it every forward: pads, group sums and copies of weights up to 4x ``conv.weight``,
+        about 5 % of DispNet's no-grad forward at 1024x384 (profile of 2026-12-17). The key is each parameter's
+        storage and version counter, so an optimiser step, ``load_state_dict`` or ``.to()`` recomputes it. Under
+        autocast the result is kept in autocast's dtype, the value the convolution would have cast it to anyway.
+        Not under torch.compile, which folds the computation into its graph itself, nor off the CPU and CUDA.
+        """
+        if torch.compiler.is_compiling() or x.device.type not in ("cpu", "cuda"):  # meta tensors: nothing to keep
+            return self.phase_weight()
+        weight, bias = self.conv.weight, self.conv.bias
+        dtype = torch.get_autocast_dtype(x.device.type) if torch.is_autocast_enabled(x.device.type) else weight.dtype
+        key = (
+            weight.data_ptr(),
+            weight._version,
+            None if bias is None else (bias.data_ptr(), bias._version),
+            dtype,
+            weight.device,
+        )
+        cached = self._inference_phase_weight
+        if cached is None or cached[0] != key:
+            phased, phased_bias = self.phase_weight()
+            phased = phased.to(dtype)
+            phased_bias = None if phased_bias is None else phased_bias.to(dtype)
+            self._inference_phase_weight = cached = (key, phased, phased_bias)
+        return cached[1], cached[2]
+
     def uses_phases(self, x: torch.Tensor) -> bool:
         """Whether ``x`` goes through the phase form: when it saves fewer elements for backward.
 
@@ -149,6 +192,10 @@ class ResizeConv(Upsampler):
         pixels = x.shape[0] * x.shape[-2] * x.shape[-1]  # per input channel
         return pixels + self.out_channels * s2 * self.phase_kernel_size**2 < pixels * s2
 
+    @property
+    def output_is_new(self) -> bool:
+        return True  # a convolution's output (pixel_shuffle of one is a new tensor too)
+
     def _upsample(self, x: torch.Tensor) -> torch.Tensor:
         # Why the phase form: conv(interpolate(x)) makes autograd keep the s**2 times larger up-sampled input
         # for the convolution's backward (4x the input at s = 2, 64x at s = 8). Convolving x itself, one output
@@ -158,7 +205,7 @@ class ResizeConv(Upsampler):
             if self.scale_factor > 1:
                 x = F.interpolate(x, scale_factor=float(self.scale_factor), mode="nearest")
             return self.conv(x)
-        weight, bias = self.phase_weight()
+        weight, bias = self.phase_weight() if torch.is_grad_enabled() else self._frozen_phase_weight(x)
         out = F.conv2d(x, weight, bias, padding=self.phase_kernel_size // 2)
         # Functional, not nn.PixelShuffle, so the module tree is unchanged; it keeps channels_last.
         return F.pixel_shuffle(out, self.scale_factor)
@@ -186,6 +233,10 @@ class Deconv(Upsampler):
         super().__init__(in_channels, out_channels, scale_factor)
         kernel, padding = deconv_geometry(scale_factor)
         self.deconv = nn.ConvTranspose2d(in_channels, out_channels, kernel, stride=scale_factor, padding=padding)
+
+    @property
+    def output_is_new(self) -> bool:
+        return True  # a convolution's output (pixel_shuffle of one is a new tensor too)
 
     def _upsample(self, x: torch.Tensor) -> torch.Tensor:
         return self.deconv(x)
@@ -254,6 +305,10 @@ class SubPixel(Upsampler):
         self.body = nn.Sequential(*layers)
         self.shuffle = nn.PixelShuffle(scale_factor)
 
+    @property
+    def output_is_new(self) -> bool:
+        return True  # a convolution's output (pixel_shuffle of one is a new tensor too)
+
     def _upsample(self, x: torch.Tensor) -> torch.Tensor:
         return self.shuffle(self.body(x))
 
@@ -276,6 +331,10 @@ class Bilinear(Upsampler):
         # An integer scale_factor gives exactly (h * s, w * s) and, unlike a size read from x.shape,
         # stays a constant when the network is traced for export.
         return F.interpolate(x, scale_factor=float(self.scale_factor), mode="bilinear", align_corners=False)
+
+    @property
+    def output_is_new(self) -> bool:
+        return self.scale_factor > 1 or self.project is not None  # else _upsample returns x itself
 
     def _upsample(self, x: torch.Tensor) -> torch.Tensor:
         if self.project is None:
