@@ -9,7 +9,6 @@ import sys
 import textwrap
 
 import pytest
-from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from superdepth import bench, host_malloc, train
@@ -17,12 +16,7 @@ from superdepth.errors import ConfigError
 from superdepth.host_malloc import tune_from_config, tune_glibc_malloc
 
 from helpers import REPO_ROOT
-
-
-def compose_train(overrides: list[str]):
-    with initialize_config_dir(config_dir=str(REPO_ROOT / "conf"), version_base="1.3"):
-        return compose("train", overrides=overrides)
-
+from helpers.runs import compose_train
 
 _FAULTS = textwrap.dedent(
     """

@@ -15,14 +15,12 @@ from pathlib import Path
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 from hydra.errors import MissingConfigException
 
 from superdepth.checkpoint import load_checkpoint, load_module
-from superdepth.config import CONF_DIR
 from superdepth.system import NonFiniteLossError
 
-from helpers.runs import write_tampered_checkpoint
+from helpers.runs import compose_train, write_tampered_checkpoint
 
 UPSAMPLERS = ("resize_conv", "deconv", "subpixel", "bilinear")
 
@@ -51,11 +49,6 @@ def tiny_overrides(cache: Path, *extra: str, slim: bool = True) -> list[str]:
     if slim:
         overrides.append("model.depth_net.width_multiplier=0.25")
     return overrides + list(extra)
-
-
-def compose_train(overrides: list[str]):
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose("train", overrides=overrides)
 
 
 def no_augmentation() -> list[str]:

@@ -37,12 +37,16 @@ ONE_STEP = [
 ]
 
 
+def compose_train(overrides: list[str]):
+    """conf/train.yaml composed with ``overrides``, outside a Hydra app."""
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("train", overrides=overrides)
+
+
 def _train(root: Path, overrides: list[str]) -> Path:
     from superdepth.train import run
 
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("train", overrides=overrides)
-    run(cfg, run_dir=root / "run")
+    run(compose_train(overrides), run_dir=root / "run")
     return root / "run" / "checkpoints" / "last.ckpt"
 
 
