@@ -18,6 +18,7 @@ import torch
 from hydra.errors import MissingConfigException
 
 from superdepth.checkpoint import load_checkpoint, load_module
+from superdepth.precision import auto_cpu_precision
 from superdepth.system import NonFiniteLossError
 
 from helpers.runs import compose_train, write_tampered_checkpoint
@@ -164,12 +165,14 @@ def test_fit_writes_checkpoints_metrics_and_a_loadable_checkpoint(cache, tmp_pat
     assert metrics["constant_depth_baseline"]["abs_rel"] > 0
     assert metrics["config"]["resolution"] == "128x64"
     assert metrics["train_batch"] == {"total": 2, "per_process": 2, "processes": 1}
+    # trainer=cpu asks for precision=auto; what the run records is the precision it trained with.
+    assert metrics["config"]["precision"] == auto_cpu_precision()[0]
     assert (run_dir / "checkpoints" / "last.ckpt").is_file()
     assert any((run_dir / "tensorboard").iterdir())
     # A checkpoint is data: weights_only loading works, and its saved config rebuilds the same model.
     checkpoint = torch.load(run_dir / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)
     module, cfg = load_module(run_dir / "checkpoints" / "last.ckpt")
-    assert cfg.resolution.width == 128
+    assert cfg.resolution.width == 128 and cfg.trainer.precision == auto_cpu_precision()[0]
     for name, tensor in module.state_dict().items():
         torch.testing.assert_close(tensor, checkpoint["state_dict"][name], rtol=0, atol=0)
     image = torch.rand(1, 3, 64, 128)

@@ -54,6 +54,7 @@ from superdepth.checkpoint_io import AtomicCheckpointIO, choose_resume_checkpoin
 from superdepth.config import check_train_config, config_summary, quiet_known_warnings
 from superdepth.errors import ConfigError
 from superdepth.host_malloc import tune_from_config
+from superdepth.precision import resolve_trainer_precision
 from superdepth.report import constant_depth_baseline, print_run_summary
 from superdepth.run_folder import check_fresh_run_folder, hold_run_folder, is_global_rank_zero, requeued_resume
 
@@ -97,6 +98,8 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
     _quiet_lightning_adverts()
     check_train_config(cfg)
     _check_loggers_and_callbacks(cfg)
+    # Before the config is stored anywhere (hparams, checkpoints, metrics.json): they name the precision used.
+    resolve_trainer_precision(cfg)
     tune_from_config(cfg.get("host_malloc"))  # before the big allocations; null keeps glibc's defaults
     if run_dir is None:
         if not HydraConfig.initialized():
