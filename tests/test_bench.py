@@ -269,6 +269,11 @@ def test_a_profiled_step_splits_forward_backward_and_optimizer(tmp_path):
     assert sum(row["total_ms"] for row in summary["by_class"].values()) == pytest.approx(summary["total_ms_per_step"])
     assert conv["input_m_elements"] > 0 and summary["setting"]["channels_last"] is True  # the default: on
     assert (tmp_path / "profile.md").read_text().startswith("## Profile: subpixel 64x64 batch 1 32-true")
+    # What the step keeps for its backward pass, by part of DispNet and the loss.
+    saved = summary["saved_for_backward_mb"]
+    assert {"encoder", "decoder_convs", "disp_branches", "loss", "parameters"} <= set(saved)
+    assert all(mb > 0 for mb in saved.values())
+    assert "### Kept for the backward pass" in (tmp_path / "profile.md").read_text()
 
 
 def test_the_makefile_targets_run_the_sub_commands():

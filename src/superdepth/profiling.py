@@ -280,6 +280,22 @@ def summary_markdown(summary: Mapping[str, Any], title: str) -> str:
             f"| `{row['name']}` | {row['op_class']} | {row['calls_per_step']:g} | {row['ms_per_step']:.2f} "
             f"| {100 * row['share']:.1f} % | {row['allocated_mb_per_step']:.1f} |"
         )
+    saved = summary.get("saved_for_backward_mb")
+    if saved:
+        activations = sum(mb for part, mb in saved.items() if part != "parameters")
+        lines += [
+            "",
+            "### Kept for the backward pass",
+            "",
+            f"{activations:.1f} MiB of activations (one forward + loss; each storage once, in the part that saved it "
+            "first; parameters apart):",
+            "",
+            "| part | MiB | share of the activations |",
+            "|---|---:|---:|",
+        ]
+        for part, mb in saved.items():
+            share = "" if part == "parameters" else f"{100 * mb / max(activations, 1e-12):.1f} %"
+            lines.append(f"| {part} | {mb:.1f} | {share} |")
     lines += [
         "",
         "Classes: by op name, and elementwise / layout ops by the code that called them (SSIM's box means, the "
@@ -305,14 +321,31 @@ def profile_step(
     with_stack: bool = True,
     width_multiplier: float = 1.0,
     trace: str | Path | None = None,
+    checkpoint_encoder: bool = False,
+    recompute_photometric: bool = False,
 ) -> dict[str, Any]:
     """Profile ``steps`` training steps of one setting after ``warmup``; the :func:`summarize` summary with the
-    setting, the device and the profiled wall time per step (``step_ms``). ``trace``: a Chrome trace file."""
+    setting, the device, the profiled wall time per step (``step_ms``) and the bytes the step keeps for its
+    backward pass per part (``saved_for_backward_mb``, :func:`superdepth.saved_activations.saved_bytes_by_part`).
+    ``trace``: a Chrome trace file."""
     # torch costs ~1.2 s at start-up; `bench profile --help` and argument errors need none of it
     import torch
     from torch.profiler import ProfilerActivity, record_function  # part of torch: same reason
 
-    step = build_step(upsampler, width, height, batch, precision, channels_last, device, width_multiplier)
+    from superdepth.saved_activations import saved_bytes_by_part  # imports torch: same reason
+
+    step = build_step(
+        upsampler,
+        width,
+        height,
+        batch,
+        precision,
+        channels_last,
+        device,
+        width_multiplier,
+        checkpoint_encoder=checkpoint_encoder,
+        recompute_photometric=recompute_photometric,
+    )
     step.net.train()
     for _ in range(warmup):
         step.step()
@@ -334,6 +367,7 @@ def profile_step(
     if trace is not None:
         profiler.export_chrome_trace(str(trace))
     summary = summarize(records_from_events(events, device), steps, top)
+    saved = saved_bytes_by_part(step.net, step.loss_fn, (step.images,), (step.images, step.source), step.autocast)
     step_us = [e.cpu_time_total for e in events if e.name == "bench::step"]
     summary.update(
         setting={
@@ -343,7 +377,10 @@ def profile_step(
             "precision": precision,
             "channels_last": channels_last,
             "width_multiplier": width_multiplier,
+            "checkpoint_encoder": checkpoint_encoder,
+            "recompute_photometric": recompute_photometric,
         },
+        saved_for_backward_mb={part: nbytes / 2**20 for part, nbytes in saved.items()},
         device=device,
         time_kind="CUDA kernel time" if device == "cuda" else "CPU self time",
         step_ms=sum(step_us) / 1000 / max(len(step_us), 1),
@@ -363,6 +400,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--precision", default="bf16-mixed", choices=["32-true", "bf16-mixed"])
     parser.add_argument("--channels-last", default="on", choices=["off", "on"])
     parser.add_argument("--batch", type=int, default=4)
+    parser.add_argument(
+        "--checkpoint-encoder", default="off", choices=["off", "on"], help="the encoder's activation checkpointing"
+    )
+    parser.add_argument(
+        "--recompute-photometric", default="off", choices=["off", "on"], help="the loss's recomputation"
+    )
     parser.add_argument("--steps", type=int, default=3, help="profiled steps (default 3)")
     parser.add_argument("--warmup", type=int, default=1)
     parser.add_argument("--top", type=int, default=20, help="rows of the top-ops table (default 20)")
@@ -398,12 +441,16 @@ def main(argv: list[str] | None = None) -> int:
         with_stack=not args.no_stack,
         width_multiplier=args.width_multiplier,
         trace=out / "profile_trace.json" if args.trace else None,
+        checkpoint_encoder=args.checkpoint_encoder == "on",
+        recompute_photometric=args.recompute_photometric == "on",
     )
     setting = summary["setting"]
     title = (
         f"{setting['upsampler']} {setting['resolution']} batch {setting['batch']} {setting['precision']} "
         f"channels_last {setting['channels_last']}"
         + (f" width x{setting['width_multiplier']:g}" if setting["width_multiplier"] != 1 else "")
+        + (" encoder checkpointing" if setting["checkpoint_encoder"] else "")
+        + (" recompute_photometric" if setting["recompute_photometric"] else "")
     )
     table = summary_markdown(summary, title)
     (out / "profile.md").write_text(table)
