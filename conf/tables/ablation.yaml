@@ -28,3 +28,16 @@ variants:
   - {key: sp, label: Ours-SP, experiment: paper_sp, stage: stereo}
   - {key: fa, label: Ours-FA, experiment: paper_fa, stage: finetune, init_from: baseline}
   - {key: sp_fa, label: Ours-SP+FA, experiment: paper_sp_fa, stage: finetune, init_from: sp}
+# The paper's Table 1 beside the measured one (<output>.md, "Against the paper"): each row's numbers and which of the
+# paper's orderings the measurement reproduces (superdepth.tables.paper_comparison). Rows by variant key; a variant
+# without numbers is left out of the comparison; paper: null leaves it out altogether. The paper's Ours rows are at
+# 1024x384 on KITTI; its Godard row (Godard et al. 2018, arXiv, stereo) is at 640x192 and stands here beside the
+# monodepth2-style Godard + full-res loss row.
+paper:
+  source: "Pillai, Ambrus, Gaidon, SuperDepth, ICRA 2019, Table I (KITTI Eigen test split, 80 m cap, stereo training)"
+  rows:
+    godard_fullres: {abs_rel: 0.115, sq_rel: 1.010, rmse: 5.164, rmse_log: 0.212, a1: 0.858, a2: 0.946, a3: 0.974}
+    baseline: {abs_rel: 0.116, sq_rel: 0.935, rmse: 5.158, rmse_log: 0.210, a1: 0.842, a2: 0.945, a3: 0.977}
+    sp: {abs_rel: 0.112, sq_rel: 0.880, rmse: 4.959, rmse_log: 0.207, a1: 0.850, a2: 0.947, a3: 0.977}
+    fa: {abs_rel: 0.115, sq_rel: 0.922, rmse: 5.031, rmse_log: 0.206, a1: 0.850, a2: 0.948, a3: 0.978}
+    sp_fa: {abs_rel: 0.112, sq_rel: 0.875, rmse: 4.958, rmse_log: 0.207, a1: 0.852, a2: 0.947, a3: 0.977}

@@ -188,6 +188,14 @@ def test_ablation_writes_five_rows_in_the_paper_layout_with_bold_best(tiny_ablat
     by_key = {r["key"]: r for r in rows}
     assert f"init_from={portable_path(by_key['baseline']['checkpoint'])}" in by_key["fa"]["overrides"]
     assert f"init_from={portable_path(by_key['sp']['checkpoint'])}" in by_key["sp_fa"]["overrides"]
+    # The paper's Table 1 beside it: both values per row, and every ordering of the paper (one seed: no spread).
+    text = output.with_suffix(".md").read_text()
+    assert "## Against the paper" in text and "| Ours-SP, paper | 0.112 |" in text and "| Ours-SP, measured |" in text
+    orderings = record["paper_comparison"]["orderings"]
+    assert len(orderings) > 20 and all(o["verdict"].endswith("(one seed)") for o in orderings)
+    assert {"better": "sp", "worse": "baseline", "column": "abs_rel"}.items() <= next(
+        o for o in orderings if {o["better"], o["worse"]} == {"sp", "baseline"} and o["column"] == "abs_rel"
+    ).items()
     tex = output.with_suffix(".tex").read_text()
     assert tex.count(r"\\") == 6 and r"\textbf{" in tex and r"$\delta < 1.25^2$" in tex
     assert len(list(runs.iterdir())) == 5

@@ -15,6 +15,7 @@ import argparse
 import json
 import logging
 from collections.abc import Sequence
+from dataclasses import asdict
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
@@ -22,6 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 from superdepth.tables.driver import group_overrides, merge_overrides, output_paths, run_driver, schedule_overrides
 from superdepth.tables.formatting import DEPTH_COLUMNS, Column, aggregate_seeds, latex_table, markdown_table
 from superdepth.tables.learning_curves import plot_learning_curves
+from superdepth.tables.paper_comparison import check_paper_numbers, compare_orderings, comparison_markdown
 from superdepth.tables.runs import evaluate_run, portable_path, run_dir_for, run_record, train_or_reuse
 
 __all__ = ["ABLATION_COLUMNS", "ablation_runs", "main", "write_ablation_table"]
@@ -46,6 +48,7 @@ def ablation_runs(
     base variant's run of the same seed), and each row is the mean over the seeds with its spread
     (:func:`~superdepth.tables.formatting.aggregate_seeds`).
     """
+    _paper_numbers(cfg)  # a mistyped number is refused before hours of training, not after
     seeds = list(cfg.get("seeds") or [])
     if not seeds:
         return _ablation_runs_of_seed(cfg, extra, None, dry_run, progress)
@@ -102,6 +105,15 @@ def _ablation_runs_of_seed(
     return rows
 
 
+def _paper_numbers(cfg: DictConfig) -> dict[str, dict[str, float]] | None:
+    """The config's ``paper.rows``, checked (``None`` without ``paper``)."""
+    paper = cfg.get("paper")
+    if paper is None:
+        return None
+    rows = OmegaConf.to_container(paper.rows) if paper.get("rows") is not None else {}
+    return check_paper_numbers(rows, [str(v.key) for v in cfg.variants], DEPTH_COLUMNS, where="paper.rows")
+
+
 def _parent_missing(variant: DictConfig, finished: dict[str, Any]) -> bool:
     return bool(variant.get("init_from")) and finished.get(variant.init_from) is None
 
@@ -133,7 +145,16 @@ def write_ablation_table(
     runs = ", ".join(f"{r['method']} {r['global_step']} steps in {r['wall_time_s'] / 60:.1f} min" for r in rows)
     which = f" (seed {rows[0]['seeds'][0]})" if rows[0].get("seeds") else ""
     notes.append(f"Training{which}: {runs}. Made by `{command}` in {wall_time_s / 60:.1f} min in all.")
-    md_path.write_text(markdown_table(ABLATION_COLUMNS, rows) + "\n" + "\n\n".join(notes) + "\n")
+    text = markdown_table(ABLATION_COLUMNS, rows) + "\n" + "\n\n".join(notes) + "\n"
+    paper = _paper_numbers(cfg)
+    if paper:
+        source = str(cfg.paper.source)
+        text += (
+            "\n## Against the paper\n\n"
+            "Measured on another dataset, the numbers do not compare in absolute terms; the paper's orderings do.\n\n"
+            + comparison_markdown(paper, rows, DEPTH_COLUMNS, source)
+        )
+    md_path.write_text(text)
     caption = (
         f"Ablation on the {cfg.data} test split, {protocol.crop} crop, cap {protocol.max_depth:g} m. "
         "Lower is better for Abs Rel, Sq Rel, RMSE, RMSE log; higher for the delta columns."
@@ -145,6 +166,12 @@ def write_ablation_table(
         "command": command,
         "wall_time_s": round(wall_time_s, 1),
     }
+    if paper:
+        record["paper_comparison"] = {
+            "source": str(cfg.paper.source),
+            "rows": paper,
+            "orderings": [asdict(o) for o in compare_orderings(paper, rows, DEPTH_COLUMNS)],
+        }
     json_path.write_text(json.dumps(record, indent=2) + "\n")
     written = [str(md_path), str(tex_path), str(json_path)]
     curve_runs = [
