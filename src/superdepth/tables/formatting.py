@@ -17,7 +17,15 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["Column", "DEPTH_COLUMNS", "aggregate_seeds", "best_rows", "latex_table", "markdown_table"]
+__all__ = [
+    "Column",
+    "DEPTH_COLUMNS",
+    "aggregate_seeds",
+    "best_rows",
+    "clear_of_spreads",
+    "latex_table",
+    "markdown_table",
+]
 
 
 @dataclass(frozen=True)
@@ -70,6 +78,12 @@ def _check_rows(columns: Sequence[Column], rows: Sequence[Mapping[str, Any]]) ->
             raise KeyError(f"table row {i} has no value for column(s) {missing}; it has {sorted(row)}")
 
 
+def clear_of_spreads(difference: float, spread: float) -> bool:
+    """Whether two means that differ by ``difference`` are told apart by rows whose standard deviations add up to
+    ``spread``: the one rule of the tables (bold cells, the paper's orderings)."""
+    return abs(difference) > spread
+
+
 def _best_beyond_spread(column: Column, rows: Sequence[Mapping[str, Any]]) -> set[int]:
     """The row whose mean is best, if it beats every other row by more than their spreads together."""
     values = {i: (float(r[column.key]), float(r.get(f"{column.key}_std") or 0.0)) for i, r in enumerate(rows)}
@@ -79,7 +93,7 @@ def _best_beyond_spread(column: Column, rows: Sequence[Mapping[str, Any]]) -> se
     pick = min if column.better == "lower" else max
     best = pick(values, key=lambda i: values[i][0])
     mean, spread = values[best]
-    clear = all(abs(mean - m) > spread + s for i, (m, s) in values.items() if i != best)
+    clear = all(clear_of_spreads(mean - m, spread + s) for i, (m, s) in values.items() if i != best)
     return {best} if clear else set()
 
 

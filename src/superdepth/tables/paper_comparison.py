@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from itertools import combinations
 from typing import Any
 
-from superdepth.tables.formatting import Column
+from superdepth.tables.formatting import Column, clear_of_spreads
 
 __all__ = ["VERDICTS", "Ordering", "check_paper_numbers", "comparison_markdown", "compare_orderings"]
 
@@ -78,9 +78,9 @@ def check_paper_numbers(
 def _verdict(same_direction: bool, difference: float, spread: float | None) -> str:
     if spread is None:
         return "same direction (one seed)" if same_direction else "reversed (one seed)"
-    if abs(difference) <= spread:
-        return "same direction, within the spreads" if same_direction else "reversed, within the spreads"
-    return "reproduced" if same_direction else "reversed beyond the spreads"
+    if clear_of_spreads(difference, spread):
+        return "reproduced" if same_direction else "reversed beyond the spreads"
+    return "same direction, within the spreads" if same_direction else "reversed, within the spreads"
 
 
 def compare_orderings(
