@@ -324,6 +324,16 @@ def test_the_onnx_graph_timed_is_checked_against_the_network(monkeypatch):
         bench.onnx_latency(step.net, step.images, steps=1, warmup=0)
 
 
+def test_a_setting_with_branch_checkpointing_counts_the_replayed_branches():
+    row = bench.measure(
+        **TINY, steps=1, warmup=0, device="cpu", width_multiplier=0.25, checkpoint_disparity_branches=True
+    )
+    assert row["checkpoint_disparity_branches"] is True
+    plain = bench.count_flops(bench.build_step(**TINY, device="cpu", width_multiplier=0.25).step)
+    assert row["train_step_conv_gflop"] > plain["convolution"] / 1e9
+    assert "branch checkpointing" in bench.markdown([row], "test machine")
+
+
 def test_the_command_line_crosses_encoder_checkpointing_and_passes_onnx(canned, tmp_path):
     assert bench_cli.main([*SUBPIXEL_128X64, "--checkpoint-encoder", "off", "on", "--onnx", *_no_peak(tmp_path)]) == 0
     settings = [payload for flag, payload in canned if flag == "--one"]

@@ -67,3 +67,24 @@ def test_encoder_checkpointing_gives_back_the_encoders_bytes_only():
     assert checkpointed[PARAMETERS] < plain[PARAMETERS]
     for part in ("decoder_convs", "disp_branches", "decoder_upsamplers"):
         assert checkpointed[part] == plain[part], part
+
+
+def test_branch_checkpointing_gives_back_the_disparity_branches_bytes():
+    torch.manual_seed(0)
+    image = torch.rand(1, 3, 64, 128)
+
+    def parts(checkpoint_disparity_branches: bool) -> dict[str, int]:
+        net = DispNet(
+            disp_upsampler="subpixel",
+            width_multiplier=0.25,
+            checkpoint_disparity_branches=checkpoint_disparity_branches,
+        ).train()
+        return saved_bytes_by_part(net, lambda disps: sum(d.mean() for d in disps), (image,))
+
+    plain, checkpointed = parts(False), parts(True)
+    # The checkpoint keeps the branch's input, the decoder level's output, which that level keeps anyway (for the
+    # next level's up-sampler): each storage is counted once, so nothing new is kept between the parts.
+    assert plain["disp_branches"] > 0 and "disp_branches" not in checkpointed
+    assert checkpointed.get(BETWEEN_PARTS, 0) == plain.get(BETWEEN_PARTS, 0)
+    for part in ("decoder_convs", "encoder", "decoder_upsamplers"):
+        assert checkpointed[part] == plain[part], part

@@ -41,6 +41,9 @@ depth_net:
   # Recompute each encoder block's inner activation in the backward pass instead of keeping it (less memory, one
   # more encoder forward per step; same gradients): for the 2048x768 setting (docs/training.md has the figures).
   checkpoint_encoder: false
+  # Recompute each disparity branch in the backward pass, keeping only its input: the full-resolution branches'
+  # hidden maps are most of the network's activations (docs/training.md has the figures).
+  checkpoint_disparity_branches: false
 
 stereo_loss:
   _target_: superdepth.losses.objectives.StereoLoss

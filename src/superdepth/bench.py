@@ -150,12 +150,14 @@ def build_step(
     compile: bool = False,
     checkpoint_encoder: bool = False,
     recompute_photometric: bool = False,
+    checkpoint_disparity_branches: bool = False,
 ) -> TrainStep:
     """The network, loss, optimiser and inputs of one setting (seed 0): the one place they are built, so that a
     variant changes here and every measurement runs it. ``compile``: the net and the loss through
     ``torch.compile`` (:func:`superdepth.compilation.compile_modules`, as ``model.compile=true`` trains); a
     machine without a compiler refuses the setting instead of timing the eager step under a compiled label.
     ``checkpoint_encoder``: the encoder's activation checkpointing (``model.depth_net.checkpoint_encoder``);
+    ``checkpoint_disparity_branches``: the disparity branches' (``model.depth_net.checkpoint_disparity_branches``);
     ``recompute_photometric``: the loss's (``model.stereo_loss.recompute_photometric``)."""
     # torch costs ~1.2 s at start-up; `bench --help` and argument errors need none of it
     import torch
@@ -166,7 +168,10 @@ def build_step(
     torch.manual_seed(0)
     memory_format = torch.channels_last if channels_last else torch.contiguous_format
     net = DispNet(
-        disp_upsampler=upsampler, width_multiplier=width_multiplier, checkpoint_encoder=checkpoint_encoder
+        disp_upsampler=upsampler,
+        width_multiplier=width_multiplier,
+        checkpoint_encoder=checkpoint_encoder,
+        checkpoint_disparity_branches=checkpoint_disparity_branches,
     ).to(device)
     net = net.to(memory_format=memory_format)
     loss_fn = StereoLoss(recompute_photometric=recompute_photometric)
@@ -273,6 +278,7 @@ def measure(
     compile: bool = False,
     checkpoint_encoder: bool = False,
     recompute_photometric: bool = False,
+    checkpoint_disparity_branches: bool = False,
     onnx: bool = False,
     host_malloc: bool = False,
 ) -> dict[str, Any]:
@@ -294,6 +300,7 @@ def measure(
         width_multiplier=width_multiplier,
         checkpoint_encoder=checkpoint_encoder,
         recompute_photometric=recompute_photometric,
+        checkpoint_disparity_branches=checkpoint_disparity_branches,
     )
     step = build_step(**setting, compile=compile)
     timed = timer(device)
@@ -337,6 +344,7 @@ def measure(
         "compile": compile,
         "checkpoint_encoder": checkpoint_encoder,
         "recompute_photometric": recompute_photometric,
+        "checkpoint_disparity_branches": checkpoint_disparity_branches,
         "host_malloc": host_malloc,
         "compile_s": compile_s,
         "infer_compile_s": infer_compile_s,
@@ -480,6 +488,8 @@ def markdown(rows: list[dict[str, Any]], machine: str, peaks: dict[str, dict[str
         )
         if r.get("checkpoint_encoder"):
             upsampler += ", encoder checkpointing"
+        if r.get("checkpoint_disparity_branches"):
+            upsampler += ", branch checkpointing"
         if r.get("recompute_photometric"):
             upsampler += ", photometric recomputed"
         if r.get("host_malloc"):

@@ -323,6 +323,7 @@ def profile_step(
     trace: str | Path | None = None,
     checkpoint_encoder: bool = False,
     recompute_photometric: bool = False,
+    checkpoint_disparity_branches: bool = False,
 ) -> dict[str, Any]:
     """Profile ``steps`` training steps of one setting after ``warmup``; the :func:`summarize` summary with the
     setting, the device, the profiled wall time per step (``step_ms``) and the bytes the step keeps for its
@@ -345,6 +346,7 @@ def profile_step(
         width_multiplier,
         checkpoint_encoder=checkpoint_encoder,
         recompute_photometric=recompute_photometric,
+        checkpoint_disparity_branches=checkpoint_disparity_branches,
     )
     step.net.train()
     for _ in range(warmup):
@@ -379,6 +381,7 @@ def profile_step(
             "width_multiplier": width_multiplier,
             "checkpoint_encoder": checkpoint_encoder,
             "recompute_photometric": recompute_photometric,
+            "checkpoint_disparity_branches": checkpoint_disparity_branches,
         },
         saved_for_backward_mb={part: nbytes / 2**20 for part, nbytes in saved.items()},
         device=device,
@@ -402,6 +405,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--batch", type=int, default=4)
     parser.add_argument(
         "--checkpoint-encoder", default="off", choices=["off", "on"], help="the encoder's activation checkpointing"
+    )
+    parser.add_argument(
+        "--checkpoint-disparity-branches",
+        default="off",
+        choices=["off", "on"],
+        help="the disparity branches' activation checkpointing",
     )
     parser.add_argument(
         "--recompute-photometric", default="off", choices=["off", "on"], help="the loss's recomputation"
@@ -443,6 +452,7 @@ def main(argv: list[str] | None = None) -> int:
         trace=out / "profile_trace.json" if args.trace else None,
         checkpoint_encoder=args.checkpoint_encoder == "on",
         recompute_photometric=args.recompute_photometric == "on",
+        checkpoint_disparity_branches=args.checkpoint_disparity_branches == "on",
     )
     setting = summary["setting"]
     title = (
@@ -450,6 +460,7 @@ def main(argv: list[str] | None = None) -> int:
         f"channels_last {setting['channels_last']}"
         + (f" width x{setting['width_multiplier']:g}" if setting["width_multiplier"] != 1 else "")
         + (" encoder checkpointing" if setting["checkpoint_encoder"] else "")
+        + (" branch checkpointing" if setting["checkpoint_disparity_branches"] else "")
         + (" recompute_photometric" if setting["recompute_photometric"] else "")
     )
     table = summary_markdown(summary, title)

@@ -40,6 +40,10 @@ SWITCHES = {
         ["off"],
         "DispNet's encoder activation checkpointing (model.depth_net.checkpoint_encoder); 'off on' measures both",
     ),
+    "checkpoint_disparity_branches": (
+        ["off"],
+        "DispNet's disparity-branch activation checkpointing (model.depth_net.checkpoint_disparity_branches)",
+    ),
     "recompute_photometric": (
         ["off"],
         "the loss recomputes its photometric maps in backward (model.stereo_loss.recompute_photometric)",

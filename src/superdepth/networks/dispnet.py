@@ -168,6 +168,11 @@ class DispNet(nn.Module):
         checkpoint_encoder: in training, keep only each encoder block's output and recompute the block's inner
             activation in the backward pass (``torch.utils.checkpoint``, non-reentrant): less activation memory
             for one more encoder forward per step; the gradients are the same.
+        checkpoint_disparity_branches: in training, keep only each disparity branch's input (a decoder level's
+            output, kept anyway for the next level) and recompute the branch in the backward pass: its hidden
+            layers at the output resolution (a full-resolution sub-pixel branch's four 16-32 channel maps at the
+            finest scale, a resize-conv branch's up-sampled features) hold most of the network's activations.
+            The gradients are the same.
     """
 
     def __init__(
@@ -183,6 +188,7 @@ class DispNet(nn.Module):
         input_std: float = 0.225,
         initial_disparity: float | None = None,
         checkpoint_encoder: bool = False,
+        checkpoint_disparity_branches: bool = False,
     ) -> None:
         super().__init__()
         if disp_resolution not in DISP_RESOLUTIONS:
@@ -201,6 +207,7 @@ class DispNet(nn.Module):
         self.input_mean = float(input_mean)
         self.input_std = float(input_std)
         self.checkpoint_encoder = bool(checkpoint_encoder)
+        self.checkpoint_disparity_branches = bool(checkpoint_disparity_branches)
 
         def scaled(channels: int) -> int:
             return max(1, round(channels * width_multiplier))
@@ -260,7 +267,8 @@ class DispNet(nn.Module):
         self.check_input(image)
         x = (image - self.input_mean) / self.input_std
         skips: list[torch.Tensor] = []
-        recompute = self.checkpoint_encoder and self.training and torch.is_grad_enabled()
+        training = self.training and torch.is_grad_enabled()
+        recompute = self.checkpoint_encoder and training
         for block in self.encoder:
             x = checkpoint(block, x, use_reentrant=False) if recompute else block(x)
             skips.append(x)
@@ -268,6 +276,7 @@ class DispNet(nn.Module):
         num_levels = len(self.decoder_convs)
         disparities: list[torch.Tensor] = []
         branches = iter(self.disp_branches)
+        recompute_branches = self.checkpoint_disparity_branches and training
         for j in range(num_levels):
             skip = skips[num_levels - 2 - j] if j < num_levels - 1 else None
             target_size = tuple(skip.shape[-2:]) if skip is not None else tuple(image.shape[-2:])
@@ -290,7 +299,9 @@ class DispNet(nn.Module):
                 parts.append(_in_layout_of(fed, x))
             x = self.decoder_convs[j](torch.cat(parts, dim=1))
             if stride in self.disp_strides:
-                disparities.append(next(branches)(x))
+                branch = next(branches)
+                # Non-reentrant checkpointing replays the forward under the autocast state it was called in.
+                disparities.append(checkpoint(branch, x, use_reentrant=False) if recompute_branches else branch(x))
         return disparities[::-1]
 
     @property
