@@ -84,7 +84,10 @@ RESOLUTIONS ?=
 TRAINER     ?=
 STEREO_DATA ?=
 POSE_DATA   ?=
-TABLE_FLAGS  = $(if $(DATA),--data $(DATA)) $(if $(TRAINER),--trainer $(TRAINER)) $(PUBLISH)
+# RESTORE=1: first restore the published table's run records (results/<table>_runs/) where runs/tables/ lacks
+# the runs, so that e.g. SEEDS="0 1" trains only seed 1 on a machine that never held seed 0's runs.
+RESTORE     ?=
+TABLE_FLAGS  = $(if $(DATA),--data $(DATA)) $(if $(TRAINER),--trainer $(TRAINER)) $(PUBLISH) $(if $(RESTORE),--restore-runs)
 
 ablation-table: $(STAMP)
 	$(PY) experiments/ablation_table.py $(TABLE_FLAGS) $(if $(RES),--resolution $(RES)) $(if $(SEEDS),--seeds $(SEEDS)) $(ARGS)

@@ -24,7 +24,6 @@ made; :func:`measure`, :func:`superdepth.profiling.profile_step` and the FLOP co
 from __future__ import annotations
 
 import contextlib
-import platform
 import resource
 import runpy
 import statistics
@@ -38,6 +37,7 @@ from typing import Any
 from omegaconf import OmegaConf
 
 from superdepth.extras import require
+from superdepth.host import cpu_model
 from superdepth.host_malloc import tune_from_config
 
 __all__ = [
@@ -453,7 +453,7 @@ def machine_description(device: str) -> str:
 
     if device == "cuda":
         return torch.cuda.get_device_name(0)
-    return f"{platform.processor() or platform.machine()}, {torch.get_num_threads()} threads"
+    return f"{cpu_model()}, {torch.get_num_threads()} threads"
 
 
 def _number(value: Any, spec: str) -> str:

@@ -53,6 +53,7 @@ from superdepth.checkpoint import (
 from superdepth.checkpoint_io import AtomicCheckpointIO, choose_resume_checkpoint, remove_stale_partials
 from superdepth.config import check_train_config, config_summary, quiet_known_warnings
 from superdepth.errors import ConfigError
+from superdepth.host import host_summary
 from superdepth.host_malloc import tune_from_config
 from superdepth.precision import resolve_trainer_precision
 from superdepth.report import constant_depth_baseline, print_run_summary
@@ -211,6 +212,7 @@ def _fit_and_test(cfg: DictConfig, run_dir: Path, ckpt_path: Any) -> dict[str, A
             "processes": int(trainer.world_size),
         },
         "wall_time_s": round(time.perf_counter() - started, 1),
+        "host": host_summary(),
         "config": config_summary(cfg),
     }
     if trainer.is_global_zero:

@@ -7,6 +7,7 @@ training step per run: the numbers are meaningless, the files, rows, reuse and b
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -256,12 +257,48 @@ def test_without_publish_the_tables_go_beside_the_runs_and_results_is_untouched(
     assert ablation.main(["--runs-dir", str(runs), "--no-progress", "--publish", *tiny_run_overrides]) == 0
     published = json.loads((tmp_path / "results" / "ablation.json").read_text())
     assert published["rows"] == json.loads((runs / "ablation.json").read_text())["rows"]
+    # Publishing records every run of the table beside it; a draft records none.
+    assert sorted(p.name for p in (tmp_path / "results" / "ablation_runs").iterdir()) == sorted(
+        p.name for p in runs.iterdir() if p.is_dir()
+    )
+    assert not (runs / "ablation_runs").exists()
+
+
+@pytest.mark.slow
+def test_a_table_rebuilt_from_its_run_records_alone_trains_nothing_and_says_where_each_seed_trained(
+    tiny_ablation, tiny_run_overrides, tmp_path, monkeypatch
+):
+    runs, _ = tiny_ablation
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(subprocess, "run", lambda command, **kw: pytest.fail(f"trained: {command}"))
+    argv = ["--runs-dir", str(runs), "--no-progress", "--publish", *tiny_run_overrides]
+    assert ablation.main(argv) == 0
+    first = json.loads((tmp_path / "results" / "ablation.json").read_text())
+    curves = (tmp_path / "results" / "ablation_curves.json").read_text()
+    # The same table on a machine without the runs: the runs folder (checkpoints and all) is gone.
+    kept = runs.with_name(runs.name + "-kept")
+    runs.rename(kept)
+    try:
+        assert ablation.main([*argv, "--restore-runs"]) == 0
+        again = json.loads((tmp_path / "results" / "ablation.json").read_text())
+        assert not list(runs.glob("*/checkpoints"))  # restored from the records, not copied
+    finally:
+        if runs.exists():
+            shutil.rmtree(runs)
+        kept.rename(runs)
+    for key in ("abs_rel", "rmse", "a1", "global_step", "checkpoint", "overrides", "host", "precision"):
+        assert [r[key] for r in again["rows"]] == [r[key] for r in first["rows"]], key
+    assert (tmp_path / "results" / "ablation_curves.json").read_text() == curves  # from the records' scalars
+    text = (tmp_path / "results" / "ablation.md").read_text()
+    row = first["rows"][0]
+    assert f"Training ({row['host']['cpu']}, {row['host']['cores']} cores, precision {row['precision']}): " in text
 
 
 @pytest.mark.parametrize(
     "make_arguments, publishes",
     [
         (["ablation-table"], True),
+        (["ablation-table", "SEEDS=0 1", "RESTORE=1"], True),  # a seed added to the published table's records
         (["odometry-table"], True),
         (["ablation-table", "ARGS=trainer.max_steps=5 resolution=128x64"], False),  # the documented smoke run
         (["resolution-sweep", "ARGS=trainer.max_steps=5"], False),
@@ -277,6 +314,7 @@ def test_the_makefile_publishes_the_default_tables_only(make_arguments, publishe
     ).stdout
     driver = [line for line in printed.splitlines() if "experiments/" in line or "superdepth.bench" in line]
     assert len(driver) == 1 and ("--publish" in driver[0].split()) == publishes, printed
+    assert ("--restore-runs" in driver[0].split()) == ("RESTORE=1" in make_arguments), printed
 
 
 def test_a_failing_run_stops_the_driver_with_status_1_and_names_the_run(tmp_path, caplog):

@@ -24,9 +24,10 @@ from superdepth.tables.driver import group_overrides, merge_overrides, output_pa
 from superdepth.tables.formatting import DEPTH_COLUMNS, Column, aggregate_seeds, latex_table, markdown_table
 from superdepth.tables.learning_curves import plot_learning_curves
 from superdepth.tables.paper_comparison import check_paper_numbers, compare_orderings, comparison_markdown
+from superdepth.tables.run_records import save_run_record
 from superdepth.tables.runs import evaluate_run, portable_path, run_dir_for, run_record, train_or_reuse
 
-__all__ = ["ABLATION_COLUMNS", "ablation_runs", "main", "write_ablation_table"]
+__all__ = ["ABLATION_COLUMNS", "ablation_runs", "main", "training_notes", "write_ablation_table"]
 
 log = logging.getLogger(__name__)
 
@@ -101,6 +102,7 @@ def _ablation_runs_of_seed(
         row.update(
             run_record(metrics), constant_depth_baseline=metrics.get("constant_depth_baseline"), **evaluation["metrics"]
         )
+        save_run_record(run_dir, cfg.get("records_dir"))
         rows.append(row)
     return rows
 
@@ -142,9 +144,8 @@ def write_ablation_table(
             f"Mean ± standard deviation over seeds {', '.join(str(s) for s in rows[0]['seeds'])}; bold only where a "
             "mean beats every other row's by more than the two spreads together."
         )
-    runs = ", ".join(f"{r['method']} {r['global_step']} steps in {r['wall_time_s'] / 60:.1f} min" for r in rows)
-    which = f" (seed {rows[0]['seeds'][0]})" if rows[0].get("seeds") else ""
-    notes.append(f"Training{which}: {runs}. Made by `{command}` in {wall_time_s / 60:.1f} min in all.")
+    notes += training_notes(rows)
+    notes.append(f"Made by `{command}` in {wall_time_s / 60:.1f} min in all (reused runs count nothing).")
     text = markdown_table(ABLATION_COLUMNS, rows) + "\n" + "\n\n".join(notes) + "\n"
     paper = _paper_numbers(cfg)
     if paper:
@@ -184,6 +185,33 @@ def write_ablation_table(
     if plot_learning_curves(curve_runs, curves_path, title=f"Validation Abs Rel during training ({cfg.data})"):
         written.append(str(curves_path))
     return written
+
+
+def _machine(run: dict[str, Any]) -> str:
+    host = run.get("host")
+    where = f"{host['cpu']}, {host['cores']} cores" if host else "machine not recorded"
+    if host and host.get("cuda"):
+        where = f"{host['cuda']} ({where})"
+    return f"{where}, precision {run.get('precision') or 'not recorded'}"
+
+
+def training_notes(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """One line per seed (per machine within a seed): each row's steps and wall time, and where they trained. The
+    runs of one table may come from several machines (a seed added later, from restored records)."""
+    by_seed: dict[Any, list[tuple[str, dict[str, Any]]]] = {}
+    for row in rows:
+        for member in row.get("runs") or [row]:
+            by_seed.setdefault(member.get("seed"), []).append((row["method"], {**row, **member}))
+    notes = []
+    for seed, members in by_seed.items():
+        machines: dict[str, list[str]] = {}
+        for method, run in members:
+            machines.setdefault(_machine(run), []).append(
+                f"{method} {run['global_step']} steps in {run['wall_time_s'] / 60:.1f} min"
+            )
+        which = "" if seed is None else f", seed {seed}"
+        notes += [f"Training{which} ({machine}): {', '.join(runs)}." for machine, runs in machines.items()]
+    return notes
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -14,6 +14,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from superdepth.config import CONF_DIR
+from superdepth.tables.run_records import records_dir_for, restore_run_records
 from superdepth.tables.runs import RunFailedError
 
 __all__ = [
@@ -54,6 +55,14 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="write the tables to the table config's output (results/...), replacing the published "
         "ones; without it they go beside the runs and results/ is left alone",
+    )
+    parser.add_argument(
+        "--restore-runs",
+        nargs="?",
+        const="",
+        metavar="RECORDS",
+        help="before training, restore the runs recorded in RECORDS (default: the published table's records, "
+        "e.g. results/ablation_runs) where their run folders are missing; they are reused, the others train",
     )
     parser.add_argument("--dry-run", action="store_true", help="print the training commands, train nothing")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars (logs, CI)")
@@ -160,6 +169,12 @@ def run_driver(
         if args.output is None and not args.publish:
             # A draft (a smoke run, a changed setting) never replaces the published tables of results/.
             cfg.output = str(Path(cfg.runs_dir) / Path(published).name)
+        # A published table records each run as it is evaluated; a draft records none.
+        cfg.records_dir = str(records_dir_for(cfg.output)) if str(cfg.output) == published else None
+        if args.restore_runs is not None:
+            records = args.restore_runs or str(records_dir_for(published))
+            restored = restore_run_records(records, cfg.runs_dir)
+            log.info("restored %d run(s) from %s into %s", len(restored), records, cfg.runs_dir)
         overrides = apply_eval_overrides(cfg, args.overrides)
         result = build(cfg, overrides, dry_run=args.dry_run, progress=not args.no_progress)
     except (RunFailedError, ValueError, FileNotFoundError) as error:

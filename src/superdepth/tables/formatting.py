@@ -170,15 +170,20 @@ def latex_table(
     return "\n".join(lines) + "\n"
 
 
+# What a seeded row keeps of each of its runs besides seed and run folder: where and how long it trained.
+_MEMBER_FIELDS = ("global_step", "wall_time_s", "host", "precision")
+
+
 def aggregate_seeds(
     runs: Sequence[Mapping[str, Any]], keys: Sequence[str], group: str = "key", seed: str = "seed"
 ) -> list[dict[str, Any]]:
     """Rows of the same ``group`` (e.g. a variant) over several seeds, as one row each, in first-seen order.
 
-    Each of ``keys`` becomes the mean over the seeds, with ``<key>_std`` the sample standard deviation (ddof 1;
-    ``None`` for one seed, which prints no spread) and ``<key>_per_seed`` the values; ``seeds`` lists the seeds.
-    Other fields are taken from the group's first row; ``runs`` lists every member's ``seed`` and ``run_dir``. A
-    run without a value for a key (``None``) makes that mean ``None``.
+        Each of ``keys`` becomes the mean over the seeds, with ``<key>_std`` the sample standard deviation (ddof 1;
+        ``None`` for one seed, which prints no spread) and ``<key>_per_seed`` the values; ``seeds`` lists the seeds.
+        Other fields are taken from the group's first row; ``runs`` lists every member's ``seed`` and ``run_dir`` (and its
+    ``global_step``, ``wall_time_s``, ``host``, ``precision`` where the member has them). A
+        run without a value for a key (``None``) makes that mean ``None``.
     """
     groups: dict[Any, list[Mapping[str, Any]]] = {}
     for run in runs:
@@ -187,7 +192,10 @@ def aggregate_seeds(
     for members in groups.values():
         row = dict(members[0])
         row["seeds"] = [m.get(seed) for m in members]
-        row["runs"] = [{"seed": m.get(seed), "run_dir": m.get("run_dir")} for m in members]
+        row["runs"] = [
+            {"seed": m.get(seed), "run_dir": m.get("run_dir"), **{k: m[k] for k in _MEMBER_FIELDS if k in m}}
+            for m in members
+        ]
         for key in keys:
             values = [m.get(key) for m in members]
             row[f"{key}_per_seed"] = values

@@ -2,8 +2,9 @@
 
 A table says where each variant ended; the curves say whether it had converged, and how far the seeds spread on
 the way. They are read from each run's TensorBoard events (``<run_dir>/tensorboard``, the default logger), so a
-reused run draws its curve without retraining; a run logged elsewhere (``logger=csv``) has no curve and is named
-in the figure's log line instead.
+reused run draws its curve without retraining; a run restored from its record has no events and draws it from the
+record's ``scalars.json`` (:mod:`superdepth.tables.run_records`); a run logged elsewhere (``logger=csv``) has no
+curve and is named in the figure's log line instead.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ def read_scalar(
 
     folder = Path(run_dir) / "tensorboard"
     if not folder.is_dir():
-        return []
+        return _recorded_scalar(Path(run_dir), tag, wall_times)
     accumulator = EventAccumulator(str(folder), size_guidance={"scalars": 0})
     accumulator.Reload()
     if tag not in accumulator.Tags().get("scalars", []):
@@ -88,3 +89,18 @@ def plot_learning_curves(
     ]
     path.with_suffix(".json").write_text(json.dumps(record, indent=2) + "\n")
     return path
+
+
+def _recorded_scalar(run_dir: Path, tag: str, wall_times: bool) -> list[Any]:
+    """``tag`` of a restored run's ``scalars.json`` (``{tag: [[step, value, wall_time], ...]}``); ``[]`` without."""
+    from superdepth.tables.run_records import SCALARS_FILE
+
+    path = run_dir / SCALARS_FILE
+    if not path.is_file():
+        return []
+    try:
+        rows = json.loads(path.read_text()).get(tag) or []
+        points = [(int(step), float(value), float(wall)) for step, value, wall in rows]
+    except (json.JSONDecodeError, AttributeError, TypeError, ValueError) as error:
+        raise ValueError(f"{path}: not a scalars record ({error}); remove it, or restore the run again") from error
+    return points if wall_times else [(step, value) for step, value, _ in points]

@@ -24,6 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 from superdepth.tables.driver import group_overrides, merge_overrides, output_paths, run_driver, schedule_overrides
 from superdepth.tables.formatting import DEPTH_COLUMNS, Column, aggregate_seeds, latex_table, markdown_table
 from superdepth.tables.learning_curves import plot_learning_curves
+from superdepth.tables.run_records import save_run_record
 from superdepth.tables.runs import evaluate_run, run_dir_for, run_record, train_or_reuse
 
 __all__ = [
@@ -139,6 +140,7 @@ def _sweep_runs_of_seed(
                 protocol = OmegaConf.to_container(cfg.evaluation)
                 evaluation = evaluate_run(run_dir, metrics["checkpoint"], protocol, progress)
                 row.update(run_record(metrics), **evaluation["metrics"])
+                save_run_record(run_dir, cfg.get("records_dir"))
             rows.append(row)
     return rows
 

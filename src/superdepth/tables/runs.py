@@ -120,6 +120,8 @@ def train_or_reuse(
     if dry_run:
         print(shlex.join(command))
         return None
+    if not resume:  # a resumed run has its weights in its own last checkpoint
+        _check_init_checkpoint(run_dir, overrides)
     run_dir.mkdir(parents=True, exist_ok=True)
     spec_path.write_text(json.dumps({"overrides": overrides}, indent=2) + "\n")
     log.info("%s %s", "resuming" if resume else "training", run_dir)
@@ -130,6 +132,19 @@ def train_or_reuse(
             "Run the same driver command again to resume it from its last checkpoint."
         )
     return _read_json(metrics_path)
+
+
+def _check_init_checkpoint(run_dir: Path, overrides: Sequence[str]) -> None:
+    """A run that starts from another's checkpoint (``init_from=``) needs that file before it trains; a run
+    restored from its record (:mod:`superdepth.tables.run_records`) has none."""
+    for override in overrides:
+        key, _, value = override.partition("=")
+        if key.lstrip("+~") == "init_from" and value not in ("", "null") and not Path(value).is_file():
+            raise RunFailedError(
+                f"{run_dir} starts from init_from={value}, which does not exist: its run was restored from a "
+                "record without checkpoints, or moved. Restore this run's record too, or remove the folder of "
+                f"the run that wrote {value} to train it again"
+            )
 
 
 def _override_value(value: Any) -> str:
@@ -212,10 +227,13 @@ def evaluate_run(
 
 
 def run_record(metrics: Mapping[str, Any]) -> dict[str, Any]:
-    """What a table row keeps of a run's ``metrics.json``: resolution, checkpoint, steps, wall time."""
+    """What a table row keeps of a run's ``metrics.json``: resolution, checkpoint, steps, wall time, and where and
+    in what precision it trained (``None`` for a run recorded before ``metrics.json`` named its machine)."""
     return {
         "resolution": metrics["config"]["resolution"],
         "checkpoint": metrics["checkpoint"],
         "global_step": metrics["global_step"],
         "wall_time_s": metrics["wall_time_s"],
+        "host": metrics.get("host"),
+        "precision": metrics["config"].get("precision"),
     }
