@@ -185,3 +185,25 @@ def test_odometry_rows_over_seeds_are_means_with_spreads(monkeypatch):
     assert by_sequence["13"]["t_rel"] == pytest.approx(11.0) and by_sequence["13"]["t_rel_std"] == pytest.approx(2**0.5)
     assert by_sequence["13"]["ate"] == pytest.approx(22.0) and by_sequence["13"]["cv_t_rel_std"] == 0.0  # same values
     assert by_sequence["13"]["seeds"] == [0, 1]
+
+
+def test_the_training_notes_name_the_machine_and_precision_of_each_seed():
+    fast = {"cpu": "Xeon", "cores": 2, "cuda": None}
+    runs = [
+        {"key": "sp", "method": "Ours-SP", "seed": 0, "abs_rel": 0.1, "global_step": 792, "wall_time_s": 600.0,
+         "host": fast, "precision": "bf16-mixed"},
+        {"key": "sp", "method": "Ours-SP", "seed": 1, "abs_rel": 0.2, "global_step": 792, "wall_time_s": 1800.0,
+         "host": {"cpu": "EPYC", "cores": 2, "cuda": None}, "precision": "32-true"},
+        {"key": "fa", "method": "Ours-FA", "seed": 1, "abs_rel": 0.2, "global_step": 266, "wall_time_s": 60.0,
+         "host": None, "precision": None},
+    ]  # fmt: skip
+    notes = ablation.training_notes(aggregate_seeds(runs, ["abs_rel"]))
+    assert notes == [
+        "Training, seed 0 (Xeon, 2 cores, precision bf16-mixed): Ours-SP 792 steps in 10.0 min.",
+        "Training, seed 1 (EPYC, 2 cores, precision 32-true): Ours-SP 792 steps in 30.0 min.",
+        "Training, seed 1 (machine not recorded, precision not recorded): Ours-FA 266 steps in 1.0 min.",
+    ]
+    gpu = ablation.training_notes([{**runs[0], "host": {**fast, "cuda": "NVIDIA H100"}}])
+    assert gpu == [
+        "Training, seed 0 (NVIDIA H100 (Xeon, 2 cores), precision bf16-mixed): Ours-SP 792 steps in 10.0 min."
+    ]

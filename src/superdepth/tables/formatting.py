@@ -179,11 +179,11 @@ def aggregate_seeds(
 ) -> list[dict[str, Any]]:
     """Rows of the same ``group`` (e.g. a variant) over several seeds, as one row each, in first-seen order.
 
-        Each of ``keys`` becomes the mean over the seeds, with ``<key>_std`` the sample standard deviation (ddof 1;
-        ``None`` for one seed, which prints no spread) and ``<key>_per_seed`` the values; ``seeds`` lists the seeds.
-        Other fields are taken from the group's first row; ``runs`` lists every member's ``seed`` and ``run_dir`` (and its
-    ``global_step``, ``wall_time_s``, ``host``, ``precision`` where the member has them). A
-        run without a value for a key (``None``) makes that mean ``None``.
+    Each of ``keys`` becomes the mean over the seeds, with ``<key>_std`` the sample standard deviation (ddof 1;
+    ``None`` for one seed, which prints no spread) and ``<key>_per_seed`` the values; ``seeds`` lists the seeds.
+    Other fields are taken from the group's first row; ``runs`` lists every member's ``seed`` and ``run_dir`` (and
+    its ``global_step``, ``wall_time_s``, ``host`` and ``precision`` where it has them). A run without a value for
+    a key (``None``) makes that mean ``None``.
     """
     groups: dict[Any, list[Mapping[str, Any]]] = {}
     for run in runs:
