@@ -26,9 +26,10 @@ def cpu_model(cpuinfo: str | Path = "/proc/cpuinfo") -> str:
 def host_summary() -> dict[str, Any]:
     """``{"cpu", "cores", "threads", "bf16_in_hardware", "cuda"}`` of this process's machine (``cuda``: the first
     GPU's name, ``None`` without one)."""
+    # torch (~1.2 s) only when a summary is asked for: bench's --help and argument errors import this module too.
     import torch
 
-    from superdepth.precision import cpu_has_native_bf16
+    from superdepth.precision import cpu_has_native_bf16  # imports torch as well
 
     return {
         "cpu": cpu_model(),

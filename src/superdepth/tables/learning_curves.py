@@ -15,9 +15,12 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["plot_learning_curves", "read_scalar"]
+__all__ = ["SCALARS_FILE", "plot_learning_curves", "read_scalar"]
 
 log = logging.getLogger(__name__)
+
+# A restored run's scalars, in place of its TensorBoard events (superdepth.tables.run_records writes it).
+SCALARS_FILE = "scalars.json"
 
 
 def read_scalar(
@@ -93,8 +96,6 @@ def plot_learning_curves(
 
 def _recorded_scalar(run_dir: Path, tag: str, wall_times: bool) -> list[Any]:
     """``tag`` of a restored run's ``scalars.json`` (``{tag: [[step, value, wall_time], ...]}``); ``[]`` without."""
-    from superdepth.tables.run_records import SCALARS_FILE
-
     path = run_dir / SCALARS_FILE
     if not path.is_file():
         return []

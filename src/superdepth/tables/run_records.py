@@ -28,6 +28,7 @@ from collections.abc import Mapping
 from pathlib import Path, PurePath
 from typing import Any
 
+from superdepth.tables.learning_curves import SCALARS_FILE
 from superdepth.tables.runs import RUN_SPEC_FILE, RunFailedError, portable_path, run_key
 
 __all__ = [
@@ -40,7 +41,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-SCALARS_FILE = "scalars.json"
 # What a record keeps of a run folder, relative to it; metrics.json is written last on a restore, so a restore cut
 # off half-way leaves an unfinished run (trained again), never a finished one without its evaluation.
 RECORD_FILES = (
