@@ -41,6 +41,8 @@ def _finished_run(runs: Path, overrides=OVERRIDES) -> Path:
     writer = SummaryWriter(str(run_dir / "tensorboard"))
     for step, value in ((10, 0.5), (20, 0.25)):
         writer.add_scalar("val/abs_rel", value, step)
+    writer.add_scalar("train/loss", 0.5, 20)
+    writer.add_scalar("train/loss", float("nan"), 30)  # a diverged step: JSON's null in the record
     writer.close()
     return run_dir
 
@@ -62,6 +64,7 @@ def test_a_restored_run_is_reused_as_recorded_with_its_checkpoint_paths_moved_in
     assert metrics["checkpoint"] == moved == f"there/{run_dir.name}/checkpoints/best.ckpt"
     assert json.loads((restored[0] / "eval" / "depth_metrics.json").read_text())["source"] == moved
     assert read_scalar(restored[0]) == read_scalar(run_dir) == [(10, 0.5), (20, 0.25)]
+    assert read_scalar(restored[0], "train/loss") == [(20, 0.5)] and len(read_scalar(run_dir, "train/loss")) == 2
     wall_times = [p[2] for p in read_scalar(run_dir, wall_times=True)]
     assert [p[2] for p in read_scalar(restored[0], wall_times=True)] == wall_times
     monkeypatch.setattr(subprocess, "run", lambda command, **kw: pytest.fail(f"trained: {command}"))

@@ -101,7 +101,8 @@ def _recorded_scalar(run_dir: Path, tag: str, wall_times: bool) -> list[Any]:
         return []
     try:
         rows = json.loads(path.read_text()).get(tag) or []
-        points = [(int(step), float(value), float(wall)) for step, value, wall in rows]
+        # null: a non-finite value, as TensorBoard would not draw it either
+        points = [(int(step), float(value), float(wall)) for step, value, wall in rows if value is not None]
     except (json.JSONDecodeError, AttributeError, TypeError, ValueError) as error:
         raise ValueError(f"{path}: not a scalars record ({error}); remove it, or restore the run again") from error
     return points if wall_times else [(step, value) for step, value, _ in points]

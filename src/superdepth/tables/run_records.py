@@ -73,8 +73,12 @@ def _tensorboard_scalars(run_dir: Path) -> dict[str, list[list[float]]]:
     accumulator.Reload()
     scalars = {}
     for tag in accumulator.Tags().get("scalars", []):
-        # Of several events at one step (a resumed run) the last one read is kept, as read_scalar does.
-        by_step = {int(e.step): [int(e.step), float(e.value), float(e.wall_time)] for e in accumulator.Scalars(tag)}
+        # Of several events at one step (a resumed run) the last one read is kept, as read_scalar does. A diverged
+        # value (NaN, inf) is kept as null, which JSON can hold and a record's finite-number check lets through.
+        by_step = {
+            int(e.step): [int(e.step), float(e.value) if math.isfinite(e.value) else None, float(e.wall_time)]
+            for e in accumulator.Scalars(tag)
+        }
         scalars[tag] = [by_step[step] for step in sorted(by_step)]
     return scalars
 
@@ -91,14 +95,11 @@ def save_run_record(run_dir: str | Path, records_dir: str | Path | None) -> Path
     record.mkdir(parents=True, exist_ok=True)
     scalars = _tensorboard_scalars(run_dir)
     for name in RECORD_FILES:
-        target = record / name
-        target.parent.mkdir(parents=True, exist_ok=True)
-        if name == SCALARS_FILE:
-            if scalars:
-                target.write_text(json.dumps(scalars) + "\n")
-            continue
-        source = run_dir / name
-        if source.is_file():
+        target, source = record / name, run_dir / name
+        if name == SCALARS_FILE and scalars:  # a restored run has no events: its record keeps the recorded ones
+            target.write_text(json.dumps(scalars) + "\n")
+        elif name != SCALARS_FILE and source.is_file():
+            target.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(source, target)
     return record
 
