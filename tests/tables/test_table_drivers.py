@@ -200,6 +200,7 @@ def test_ablation_writes_five_rows_in_the_paper_layout_with_bold_best(tiny_ablat
     tex = output.with_suffix(".tex").read_text()
     assert tex.count(r"\\") == 6 and r"\textbf{" in tex and r"$\delta < 1.25^2$" in tex
     assert len(list(runs.iterdir())) == 5
+    assert not output.with_name("ablation_runs").exists()  # --output is a draft: no run records
 
 
 @pytest.mark.slow

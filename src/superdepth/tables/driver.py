@@ -165,7 +165,8 @@ def run_driver(
     started = time.perf_counter()
     try:
         cfg = load_table_config(table, args, keys)
-        published = str(cfg.output)
+        # The table config's own output, whatever --output says: the published tables and their run records.
+        published = str(OmegaConf.load(TABLES_DIR / f"{table}.yaml").output)
         if args.output is None and not args.publish:
             # A draft (a smoke run, a changed setting) never replaces the published tables of results/.
             cfg.output = str(Path(cfg.runs_dir) / Path(published).name)
