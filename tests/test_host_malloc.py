@@ -24,8 +24,11 @@ _FAULTS = textwrap.dedent(
     from superdepth.host_malloc import tune_glibc_malloc
     took = tune_glibc_malloc() if sys.argv[1] == "tuned" else None
     from superdepth.bench import build_step
-    # A slim DispNet's training step at 512x192, batch 2: image-sized tensors of 0.8 to 6 MiB, made and freed.
-    step = build_step("subpixel", 512, 192, 2, "bf16-mixed", True, "cpu", width_multiplier=0.25)
+    from superdepth.precision import auto_cpu_precision
+    # A slim DispNet's training step at 512x192, batch 2: image-sized tensors of 0.8 to 6 MiB, made and freed. In
+    # the precision training picks on this CPU: bf16 autocast on a CPU without bf16 hardware also allocates 54 and
+    # 108 MiB buffers per step, above glibc's 32 MiB ceiling, which no setting keeps in the heap.
+    step = build_step("subpixel", 512, 192, 2, auto_cpu_precision()[0], True, "cpu", width_multiplier=0.25)
     step.net.train()
     for _ in range(3):  # the heap grows to the step's size first
         step.step()
@@ -50,7 +53,8 @@ def test_tuned_malloc_stops_the_page_faults_of_a_training_step():
     default, tuned = _faults("default"), _faults("tuned")
     assert tuned["took"] is True
     # Measured: 13 000 to 25 000 faults per step with glibc's defaults (its freed blocks go back to the kernel),
-    # 1 to 2 000 once tuned (the ratio varied from 6x to 10 000x between runs).
+    # 1 to 2 000 once tuned (the ratio varied from 6x to 10 000x between runs) in bf16 on AVX-512/AMX machines;
+    # 22 500 -> 3 100 (1 thread) and 26 900 -> 4 000 (2 threads) in float32 on a 2-core AVX2 EPYC (2026-12-22).
     assert default["faults_per_step"] > 2000, default
     assert tuned["faults_per_step"] < default["faults_per_step"] / 3, (default, tuned)
 
