@@ -51,8 +51,13 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests experiments hubconf.py
 	$(VENV)/bin/ruff format --check src tests experiments hubconf.py
 
+# One pytest worker per core (pytest-xdist), each test module kept on one worker so that its module-scoped
+# fixtures are built once; tests/conftest.py gives each worker its share of the cores as torch threads.
+# TEST_WORKERS=1 runs the suite in this process, as plain pytest does.
+TEST_WORKERS ?= $(shell nproc 2>/dev/null || echo 1)
+
 test: lint
-	$(PY) -m pytest $(ARGS)
+	$(PY) -m pytest $(if $(filter-out 1,$(TEST_WORKERS)),-n $(TEST_WORKERS) --dist loadscope) $(ARGS)
 
 # The torch.compile (inductor) tests: minutes of kernel compilation, so not part of `make test`.
 test-compile: $(STAMP)
