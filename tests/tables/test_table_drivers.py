@@ -448,3 +448,23 @@ def test_odometry_table_dry_run_prints_the_three_commands_and_refuses_mixed_prot
 def test_unknown_evaluation_key_is_refused_with_the_known_keys(tmp_path, caplog):
     status = ablation.main(["--runs-dir", str(tmp_path), "--dry-run", "eval.max_dept=50"])
     assert status == 1 and "eval.max_dept: not a key of the evaluation protocol" in caplog.text
+
+
+def test_each_fine_tune_trains_right_after_its_base_and_the_table_keeps_the_config_order(tmp_path, capsys):
+    # A table stopped half way must not leave a base whose fine-tune still needs its checkpoint (records keep none).
+    variants = [
+        {"key": "godard"},
+        {"key": "baseline"},
+        {"key": "sp"},
+        {"key": "fa", "init_from": "baseline"},
+        {"key": "sp_fa", "init_from": "sp"},
+        {"key": "fa_again", "init_from": "fa"},
+    ]
+    assert ablation.training_order(variants) == [0, 1, 3, 5, 2, 4]
+    with pytest.raises(ValueError, match="variant fa: init_from=sp must name an earlier variant"):
+        ablation.training_order([{"key": "fa", "init_from": "sp"}, {"key": "sp"}])
+    # The real table's dry run: the commands in training order, numbered as they run.
+    assert ablation.main(["--runs-dir", str(tmp_path), "--dry-run", "--seeds", "0"]) == 0
+    commands = [line for line in capsys.readouterr().out.splitlines() if "superdepth.train" in line]
+    experiments = [next(w for w in line.split() if w.startswith("experiment=")) for line in commands]
+    assert experiments == [f"experiment=paper_{k}" for k in ("godard_fullres", "baseline", "fa", "sp", "sp_fa")]

@@ -4,7 +4,8 @@ user compares against (Godard + full-res loss).
 Trains (or reuses, or resumes) the variants of ``conf/tables/ablation.yaml``, evaluates each best
 checkpoint with one protocol (``evaluation:``) and writes ``<output>.md``, ``<output>.tex`` (the paper's
 column layout, best value per column in bold) and ``<output>.json`` (every number, run dir, checkpoint and
-wall time). The FA variants fine-tune the best checkpoint of their base variant.
+wall time). The FA variants fine-tune the best checkpoint of their base variant, each trained right
+after it (:func:`training_order`).
 
     python experiments/ablation_table.py [--data D] [--resolution R] [--trainer T] [KEY=VALUE ...]
 """
@@ -14,7 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict
 from typing import Any
 
@@ -27,7 +28,7 @@ from superdepth.tables.paper_comparison import check_paper_numbers, compare_orde
 from superdepth.tables.run_records import save_run_record
 from superdepth.tables.runs import evaluate_run, portable_path, run_dir_for, run_record, train_or_reuse
 
-__all__ = ["ABLATION_COLUMNS", "ablation_runs", "main", "training_notes", "write_ablation_table"]
+__all__ = ["ABLATION_COLUMNS", "ablation_runs", "main", "training_notes", "training_order", "write_ablation_table"]
 
 log = logging.getLogger(__name__)
 
@@ -66,14 +67,13 @@ def _ablation_runs_of_seed(
 ) -> list[dict[str, Any]]:
     runtime = [] if progress else ["progress_bar=false"]
     finished: dict[str, dict[str, Any] | None] = {}
-    rows = []
+    rows: dict[int, dict[str, Any]] = {}
     variants = list(cfg.variants)
-    for number, variant in enumerate(variants, start=1):
+    for number, index in enumerate(training_order(variants), start=1):
+        variant = variants[index]
         base = group_overrides(variant.experiment, cfg.data, cfg.resolution, cfg.trainer)
         init = []
         if variant.get("init_from"):
-            if variant.init_from not in finished:
-                raise ValueError(f"variant {variant.key}: init_from={variant.init_from} must name an earlier variant")
             parent = finished[variant.init_from]
             source = portable_path(parent["checkpoint"]) if parent else f"<best checkpoint of {variant.init_from}>"
             init = [f"init_from={source}"]
@@ -95,16 +95,46 @@ def _ablation_runs_of_seed(
             "run_dir": str(run_dir),
             "overrides": overrides,
         }
+        rows[index] = row
         if metrics is None or dry_run:
-            rows.append(row)
             continue
         evaluation = evaluate_run(run_dir, metrics["checkpoint"], OmegaConf.to_container(cfg.evaluation), progress)
         row.update(
             run_record(metrics), constant_depth_baseline=metrics.get("constant_depth_baseline"), **evaluation["metrics"]
         )
         save_run_record(run_dir, cfg.get("records_dir"))
-        rows.append(row)
-    return rows
+    return [rows[index] for index in sorted(rows)]  # the table's rows in the config's order
+
+
+def training_order(variants: Sequence[Mapping[str, Any]]) -> list[int]:
+    """Indices of ``variants`` in the order they train: every fine-tune right after the variant it starts from
+    (``init_from``), the others in the config's order.
+
+    A table stopped half way (a machine taken back) then leaves fine-tunes trained beside their bases, not bases
+    whose fine-tunes still need the base's checkpoint: run records keep no checkpoints, so on another machine a
+    recorded base without its fine-tune would have to train again. Raises ``ValueError`` where ``init_from`` does
+    not name an earlier variant."""
+    keys = [str(v["key"]) for v in variants]
+    children: dict[str, list[int]] = {key: [] for key in keys}
+    roots = []
+    for index, variant in enumerate(variants):
+        parent = variant.get("init_from")
+        if not parent:
+            roots.append(index)
+        elif str(parent) in keys[:index]:
+            children[str(parent)].append(index)
+        else:
+            raise ValueError(f"variant {keys[index]}: init_from={parent} must name an earlier variant")
+    order: list[int] = []
+
+    def visit(index: int) -> None:
+        order.append(index)
+        for child in children[keys[index]]:
+            visit(child)
+
+    for index in roots:
+        visit(index)
+    return order
 
 
 def _paper_numbers(cfg: DictConfig) -> dict[str, dict[str, float]] | None:
