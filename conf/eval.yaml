@@ -47,6 +47,9 @@ num_workers: 2
 progress_bar: true
 # Where the results are written (depth_metrics.json / .md, or the odometry files).
 output_dir: eval
+# task=depth: also write depth_per_image.csv, every test image's seven errors (split order: index, drive, frame,
+# camera), to find the images a model fails on; the means of depth_metrics.json are its column means.
+per_image: false
 
 # task=odometry only.
 # Sequences to score, e.g. ["09", "10"]; null: the data config's train_sequences then test_sequences.

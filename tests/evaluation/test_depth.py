@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -15,6 +16,7 @@ from hydra import compose, initialize_config_dir
 
 from superdepth.config import CONF_DIR
 from superdepth.metrics.depth import garg_crop_mask
+from superdepth.report import METRIC_KEYS
 
 from helpers.runs import tiny_world_overrides, write_tampered_checkpoint
 
@@ -35,6 +37,17 @@ def _test_ground_truths(world_root: Path) -> list[np.ndarray]:
     datamodule.setup("test")
     dataset = datamodule.datasets["test"]
     return [dataset[i]["gt_depth"][0].numpy() for i in range(len(dataset))]
+
+
+def _test_samples(world_root: Path) -> list[tuple[str, int, int]]:
+    import hydra
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("train", overrides=["resolution=128x64", f"data.world_root={world_root}", *WORLD])
+    datamodule = hydra.utils.instantiate(cfg.data)
+    datamodule.setup("test")
+    dataset = datamodule.datasets["test"]
+    return [(s["drive"], int(s["frame"]), int(s["camera"])) for s in (dataset[i] for i in range(len(dataset)))]
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
@@ -87,6 +100,35 @@ def test_known_prediction_gives_the_analytic_metrics_through_the_cli(world_root,
     assert row.startswith("| gt_x0.9 | 0.100 |")
     # The command's log, held until the output folder was created, then copied into it.
     assert "][INFO] - " in (tmp_path / "out" / "evaluate.log").read_text()
+
+
+def test_per_image_rows_give_each_images_known_errors_in_split_order(world_root, tmp_path):
+    gts = _test_ground_truths(world_root)
+    scales = [1.0 - 0.03 * (i + 1) for i in range(len(gts))]  # below 1: no clamping at the 80 m cap
+    predictions = tmp_path / "pred.npz"
+    np.savez_compressed(predictions, **{f"depth_{i:05d}": s * gt for i, (s, gt) in enumerate(zip(scales, gts))})
+    out = tmp_path / "out"
+    args = [f"predictions={predictions}", "data=synthetic", f"data.world_root={world_root}", *WORLD]
+    result = _cli(*args, f"output_dir={out}", "progress_bar=false", "per_image=true")
+    assert result.returncode == 0, result.stderr[-3000:]
+    written = json.loads((out / "depth_metrics.json").read_text())
+    assert written["per_image"] == "depth_per_image.csv"
+    with (out / "depth_per_image.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert list(rows[0]) == ["index", "drive", "frame", "camera", *METRIC_KEYS]
+    assert [int(r["index"]) for r in rows] == list(range(len(gts)))
+    assert [float(r["abs_rel"]) for r in rows] == pytest.approx([1 - s for s in scales], abs=2e-6)
+    assert [float(r["rmse_log"]) for r in rows] == pytest.approx([-math.log(s) for s in scales], abs=2e-6)
+    assert [float(r["a1"]) for r in rows] == [1.0 if 1 / s < 1.25 else 0.0 for s in scales]
+    # The names are the split's samples, and the columns average to the metrics.
+    samples = _test_samples(world_root)
+    assert [(r["drive"], int(r["frame"]), int(r["camera"])) for r in rows] == samples
+    for key, value in written["metrics"].items():
+        if key in rows[0]:
+            assert np.mean([float(r[key]) for r in rows]) == pytest.approx(value, abs=1e-5), key
+    # Off by default: no file.
+    assert _cli(*args, f"output_dir={tmp_path / 'plain'}", "progress_bar=false").returncode == 0
+    assert not (tmp_path / "plain" / "depth_per_image.csv").exists()
 
 
 def test_median_scaling_recovers_a_scaled_prediction(world_root, tmp_path):

@@ -190,6 +190,26 @@ def test_metric_is_mean_of_per_image_errors_for_mixed_sizes(crop):
     assert "ratio_median" not in result
 
 
+def test_per_image_errors_are_each_images_errors_in_order_with_nan_for_a_skipped_image():
+    sizes = [(40, 120), (37, 118), (41, 121)]
+    gts = [_sparse_gt(h, w, seed) for seed, (h, w) in enumerate(sizes)]
+    gts.insert(1, torch.zeros(39, 119))  # no measurement: skipped, a NaN row in its place
+    preds = torch.rand(4, 1, 16, 48, generator=torch.Generator().manual_seed(3)) * 100 + 0.1
+    metric = DepthMetrics(crop="garg", per_image=True)
+    metric.update(preds[:2], gts[:2])
+    metric.update(preds[2:], gts[2:])
+    rows = metric.per_image_errors()
+    assert rows.shape == (4, len(DEPTH_ERROR_NAMES)) and rows.dtype == torch.float64
+    assert torch.isnan(rows[1]).all() and not torch.isnan(rows[[0, 2, 3]]).any()
+    for row, image in zip((0, 2, 3), (0, 2, 3)):
+        expected = _reference_mean([preds[image, 0]], [gts[image]], "garg")
+        assert rows[row].tolist() == pytest.approx([expected[n] for n in DEPTH_ERROR_NAMES], rel=1e-6)
+    means = metric.compute()
+    assert rows.nanmean(dim=0).tolist() == pytest.approx([float(means[n]) for n in DEPTH_ERROR_NAMES], rel=1e-6)
+    with pytest.raises(RuntimeError, match="keeps no per-image errors"):
+        DepthMetrics().per_image_errors()
+
+
 def test_pixels_outside_the_crop_are_ignored():
     gt = torch.full((1, 1, 64, 128), 10.0)
     pred = gt.clone()

@@ -35,8 +35,11 @@ train / test / overall averages (the paper's Table 2), into ``odometry_metrics.j
 from __future__ import annotations
 
 import contextlib
+import csv
 import json
 import logging
+import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -111,6 +114,43 @@ def _crop(crop: str | None, datamodule: Any) -> str | None:
     return None if getattr(datamodule, "layout", None) == "stereo_folder" else "garg"
 
 
+PER_IMAGE_FILE = "depth_per_image.csv"
+_IMAGE_KEYS = ("index", "drive", "frame", "camera")
+
+
+def _image_names(batch: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Which test image each sample of ``batch`` is: its split index, drive (or sequence), frame and camera,
+    where the batch holds them (``None`` otherwise)."""
+    size = len(batch["index"])
+    names = []
+    for i in range(size):
+        name = {}
+        for key in _IMAGE_KEYS:
+            values = batch.get(key)
+            value = None if values is None else values[i]
+            name[key] = value.item() if torch.is_tensor(value) else value
+        names.append(name)
+    return names
+
+
+def write_per_image_csv(path: Path, images: Sequence[Mapping[str, Any]], errors: torch.Tensor) -> None:
+    """``path``: one row per scored image, ``index, drive, frame, camera`` then the seven errors of
+    ``METRIC_KEYS`` (``errors``: ``(N, 7)``, ``DEPTH_ERROR_NAMES`` order, NaN for an image with no valid
+    pixel, written as an empty cell)."""
+    from superdepth.metrics.depth import DEPTH_ERROR_NAMES  # see evaluate_depth: torchmetrics off the start-up
+
+    if len(images) != errors.shape[0]:
+        raise RuntimeError(f"{len(images)} images were scored but the metric holds {errors.shape[0]} rows")
+    columns = [DEPTH_ERROR_NAMES.index(key) for key in METRIC_KEYS]
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow([*_IMAGE_KEYS, *METRIC_KEYS])
+        for image, row in zip(images, errors.tolist()):
+            values = [row[c] for c in columns]
+            cells = ["" if math.isnan(v) else f"{v:.6f}" for v in values]
+            writer.writerow([("" if image[k] is None else image[k]) for k in _IMAGE_KEYS] + cells)
+
+
 def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
     """Score a checkpoint (or a predictions file) on the test split; returns what ``depth_metrics.json`` holds."""
     # superdepth.metrics pulls in torchmetrics (~1.4 s): kept off the start-up of superdepth-eval
@@ -136,25 +176,30 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
         datamodule.prepare_data()
         datamodule.setup("test")
         crop = _crop(cfg.crop, datamodule)
+        per_image = bool(cfg.get("per_image", False))
         metric = DepthMetrics(
             min_depth=float(cfg.min_depth),
             max_depth=float(cfg.max_depth),
             crop=crop,
             alignment=alignment,
+            per_image=per_image,
             sync_on_compute=False,
         )
         loader = datamodule.test_dataloader()
+        images: list[dict[str, Any]] = []  # which image each per-image row is, in the order scored
         if module is not None:
             module.eval_post_process = bool(cfg.post_process)
             metric.to(device)
             with torch.no_grad():
                 for batch in track(loader, description="evaluating", disable=not cfg.progress_bar):
+                    images += _image_names(batch)
                     batch = {k: v.to(device) if torch.is_tensor(v) else v for k, v in batch.items()}
                     module.update_depth_metrics(metric, batch)
         else:
             assert predictions is not None and reading is not None
             check_prediction_count(predictions, loader.dataset)
             for batch in track(loader, description="evaluating", disable=not cfg.progress_bar):
+                images += _image_names(batch)
                 for i, index in enumerate(batch["index"].tolist()):
                     height, width = (int(v) for v in batch["gt_size"][i])
                     gt = batch["gt_depth"][i : i + 1, :, :height, :width]
@@ -180,7 +225,11 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
     }
     if reading is not None:
         result["predictions"] = reading
+    if per_image:
+        result["per_image"] = PER_IMAGE_FILE
     output_dir = create_output_dir(cfg.output_dir)
+    if per_image:
+        write_per_image_csv(output_dir / PER_IMAGE_FILE, images, metric.per_image_errors())
     (output_dir / "depth_metrics.json").write_text(json.dumps(result, indent=2) + "\n")
     row = "| " + " | ".join([str(cfg.name)] + [f"{values[k]:.3f}" for k in METRIC_KEYS]) + " |"
     header = "| | " + " | ".join(METRIC_KEYS) + " |\n|---|" + "---|" * len(METRIC_KEYS)

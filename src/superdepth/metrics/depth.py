@@ -7,6 +7,7 @@ torchmetrics `Metric` that averages the per-image errors over images and synchro
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -246,6 +247,9 @@ class DepthMetrics(Metric):
     evaluated / skipped for an empty valid mask), and with "median" or "lsq_scale" `ratio_median` and
     `ratio_std` of the per-image factors applied to pred (population std of the ratios; monodepth2 prints
     std(ratios / median), i.e. ratio_std / ratio_median).
+
+    With `per_image=True` the metric also keeps every image's seven errors: `per_image_errors()` (the means
+    hide which images a model fails on).
     """
 
     is_differentiable = False
@@ -259,6 +263,7 @@ class DepthMetrics(Metric):
         crop: str | None = "garg",
         median_scaling: bool = False,
         alignment: str | None = None,
+        per_image: bool = False,
         **kwargs: Any,
     ) -> None:
         super().__init__(**kwargs)
@@ -283,6 +288,9 @@ class DepthMetrics(Metric):
         self.add_state("num_images", default=torch.tensor(0, dtype=torch.int64), dist_reduce_fx="sum")
         self.add_state("num_skipped", default=torch.tensor(0, dtype=torch.int64), dist_reduce_fx="sum")
         self.add_state("scale_ratios", default=[], dist_reduce_fx="cat")
+        self.per_image = bool(per_image)
+        if self.per_image:
+            self.add_state("image_errors", default=[], dist_reduce_fx="cat")
 
     def update(
         self,
@@ -321,6 +329,9 @@ class DepthMetrics(Metric):
         valid = (gt > self.min_depth) & (gt < self.max_depth) & crop_mask(self.crop, height, width).to(device)
         if not valid.any():
             self.num_skipped += 1
+            if self.per_image:
+                skipped = torch.full((1, len(DEPTH_ERROR_NAMES)), math.nan, dtype=self.dtype, device=device)
+                self.image_errors.append(skipped)
             return
         gt_valid, pred_valid = gt[valid], pred[valid]
         if self.median_scaling:
@@ -349,8 +360,23 @@ class DepthMetrics(Metric):
             # of that dtype when gathering; a float64 ratio on one rank would then mismatch the others.
             self.scale_ratios.append(ratio.reshape(1).to(self.dtype))
         pred_valid = pred_valid.clamp(self.min_depth, self.max_depth)
-        self.error_sums += _depth_error_tensors(gt_valid, pred_valid)
+        errors = _depth_error_tensors(gt_valid, pred_valid)
+        self.error_sums += errors
         self.num_images += 1
+        if self.per_image:
+            # In the metric's dtype (float32 unless set), for the reason given for scale_ratios above.
+            self.image_errors.append(errors.reshape(1, -1).to(self.dtype))
+
+    def per_image_errors(self) -> torch.Tensor:
+        """``(N, 7)`` float64 (kept in the metric's dtype, float32 by default): the errors (`DEPTH_ERROR_NAMES`
+        order) of every image given to `update`, in the order given, a row of NaN for an image skipped for an
+        empty valid mask. Across processes the rows of rank 0 come first, then rank 1's, and so on. Needs
+        ``per_image=True``."""
+        if not self.per_image:
+            raise RuntimeError("DepthMetrics(per_image=False) keeps no per-image errors")
+        if not self.image_errors:
+            return torch.zeros((0, len(DEPTH_ERROR_NAMES)), dtype=torch.float64)
+        return dim_zero_cat(self.image_errors).to(torch.float64).reshape(-1, len(DEPTH_ERROR_NAMES))
 
     def compute(self) -> dict[str, torch.Tensor]:
         """Means over evaluated images; raises RuntimeError if no image had a valid pixel."""
