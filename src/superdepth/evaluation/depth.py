@@ -192,14 +192,16 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
             metric.to(device)
             with torch.no_grad():
                 for batch in track(loader, description="evaluating", disable=not cfg.progress_bar):
-                    images += _image_names(batch)
+                    if per_image:
+                        images += _image_names(batch)
                     batch = {k: v.to(device) if torch.is_tensor(v) else v for k, v in batch.items()}
                     module.update_depth_metrics(metric, batch)
         else:
             assert predictions is not None and reading is not None
             check_prediction_count(predictions, loader.dataset)
             for batch in track(loader, description="evaluating", disable=not cfg.progress_bar):
-                images += _image_names(batch)
+                if per_image:
+                    images += _image_names(batch)
                 for i, index in enumerate(batch["index"].tolist()):
                     height, width = (int(v) for v in batch["gt_size"][i])
                     gt = batch["gt_depth"][i : i + 1, :, :height, :width]
