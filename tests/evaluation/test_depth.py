@@ -100,6 +100,8 @@ def test_known_prediction_gives_the_analytic_metrics_through_the_cli(world_root,
     assert row.startswith("| gt_x0.9 | 0.100 |")
     # The command's log, held until the output folder was created, then copied into it.
     assert "][INFO] - " in (tmp_path / "out" / "evaluate.log").read_text()
+    # per_image is off by default: no per-image file, no key naming one.
+    assert "per_image" not in written and not (tmp_path / "out" / "depth_per_image.csv").exists()
 
 
 def test_per_image_rows_give_each_images_known_errors_in_split_order(world_root, tmp_path):
@@ -126,9 +128,6 @@ def test_per_image_rows_give_each_images_known_errors_in_split_order(world_root,
     for key, value in written["metrics"].items():
         if key in rows[0]:
             assert np.mean([float(r[key]) for r in rows]) == pytest.approx(value, abs=1e-5), key
-    # Off by default: no file.
-    assert _cli(*args, f"output_dir={tmp_path / 'plain'}", "progress_bar=false").returncode == 0
-    assert not (tmp_path / "plain" / "depth_per_image.csv").exists()
 
 
 def test_median_scaling_recovers_a_scaled_prediction(world_root, tmp_path):
