@@ -313,3 +313,23 @@ def test_a_second_training_in_a_held_run_folder_is_refused_naming_the_holder(wor
     assert not (run_dir / "checkpoints").exists()
     with hold_run_folder(run_dir):  # released: it can be taken again
         pass
+
+
+def test_the_run_clock_carries_a_checkpoints_time_and_refuses_values_no_clock_writes():
+    from superdepth.callbacks import RunClock
+
+    clock = RunClock(started=time.perf_counter() - 2.0)
+    assert 2.0 <= clock.state_dict()["elapsed_s"] < 60
+    resumed = RunClock(started=time.perf_counter())
+    resumed.load_state_dict({"elapsed_s": 100.0})
+    assert resumed.carried_s == 100.0 and 100.0 <= resumed.elapsed_s() < 160
+    # What the resumed run saves again carries on from there.
+    assert resumed.state_dict()["elapsed_s"] >= 100.0
+    # A test or validation restoring a checkpoint does not set the clock back.
+    tested = RunClock()
+    tested.setup(None, None, "test")
+    tested.load_state_dict({"elapsed_s": 100.0})
+    assert tested.carried_s == 0.0
+    for bad in (float("nan"), float("inf"), -1.0, True, "12", None):
+        with pytest.raises(ValueError, match=r"RunClock.elapsed_s must be a finite number >= 0"):
+            RunClock().load_state_dict({"elapsed_s": bad})

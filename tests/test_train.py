@@ -195,10 +195,20 @@ def test_resume_from_last_continues_at_the_saved_step_with_identical_state(cache
     _run(cache, tmp_path / "straight", *common)
     # 12 training samples at batch 2: 6 batches per epoch, so step 3 is mid-epoch.
     interrupted = tmp_path / "resumed"
-    _run(cache, interrupted, "trainer.max_steps=3", *common[1:])
+    first = _run(cache, interrupted, "trainer.max_steps=3", *common[1:])
     saved = load_checkpoint(interrupted / "checkpoints" / "last.ckpt")
     assert saved["global_step"] == 3
-    _run(cache, interrupted, "ckpt_path=last", *common)
+    # The run's clock is in the checkpoint: the resumed run's wall time counts the first invocation up to it.
+    carried = saved["callbacks"]["RunClock"]["elapsed_s"]
+    assert 0 < carried < first["wall_time_s"] and first["wall_time_before_resume_s"] == 0
+    second = _run(cache, interrupted, "ckpt_path=last", *common)
+    assert second["wall_time_before_resume_s"] == pytest.approx(carried, abs=0.051)
+    assert second["wall_time_s"] > carried + 0.5  # plus this invocation's own set-up, steps and test
+    written = json.loads((interrupted / "metrics.json").read_text())
+    assert written["wall_time_s"] == second["wall_time_s"]
+    # The test after fit restored the best checkpoint, callbacks included, and left the run's clock alone.
+    best = load_checkpoint(second["checkpoint"])["callbacks"]["RunClock"]["elapsed_s"]
+    assert carried < best < second["wall_time_s"]
     straight = load_checkpoint(tmp_path / "straight" / "checkpoints" / "last.ckpt")
     resumed = load_checkpoint(interrupted / "checkpoints" / "last.ckpt")
     assert resumed["global_step"] == straight["global_step"] == 6

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import math
+import time
 from pathlib import Path
 from typing import Any
 
 import lightning.pytorch as pl
 from lightning.pytorch.callbacks import RichProgressBar
 
-__all__ = ["LastCheckpoint", "StepProgressBar"]
+__all__ = ["LastCheckpoint", "RunClock", "StepProgressBar"]
 
 
 class LastCheckpoint(pl.Callback):
@@ -55,6 +57,42 @@ class LastCheckpoint(pl.Callback):
 
     def on_exception(self, trainer: pl.Trainer, pl_module: pl.LightningModule, exception: BaseException) -> None:
         self._save(trainer)
+
+
+class RunClock(pl.Callback):
+    """The wall time a run has trained for, carried through its checkpoints so that a resumed run counts the
+    invocations before it.
+
+    ``elapsed_s()``: seconds since ``started`` (a ``time.perf_counter()`` reading; the invocation's start) plus
+    ``carried_s``, what the checkpoint it resumed from had recorded: the earlier invocations' time up to that
+    checkpoint. Work a killed invocation did after its last checkpoint is redone on resume and counted once.
+    A checkpoint written before this callback existed carries nothing (``carried_s`` 0). Only a ``fit`` resumes
+    the clock: ``trainer.test(ckpt_path=...)`` restores its checkpoint's callback states too, and must not set
+    the run's clock back to the time that checkpoint was written.
+    """
+
+    def __init__(self, started: float | None = None) -> None:
+        self.started = time.perf_counter() if started is None else float(started)
+        self.carried_s = 0.0
+        self._stage: str | None = None
+
+    def setup(self, trainer: pl.Trainer, pl_module: pl.LightningModule, stage: str) -> None:
+        # Lightning calls setup before it restores a checkpoint's states
+        self._stage = stage
+
+    def elapsed_s(self) -> float:
+        return self.carried_s + time.perf_counter() - self.started
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"elapsed_s": self.elapsed_s()}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        value = state_dict.get("elapsed_s")
+        # A checkpoint is data: a number that no clock could have written is refused, not summed.
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise ValueError(f"checkpoint callbacks.RunClock.elapsed_s must be a finite number >= 0, got {value!r}")
+        if self._stage in (None, "fit"):
+            self.carried_s = float(value)
 
 
 class StepProgressBar(RichProgressBar):

@@ -41,7 +41,7 @@ from lightning.pytorch.loggers import Logger, TensorBoardLogger
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 from omegaconf import DictConfig, OmegaConf
 
-from superdepth.callbacks import LastCheckpoint
+from superdepth.callbacks import LastCheckpoint, RunClock
 from superdepth.checkpoint import (
     CheckpointError,
     CorruptCheckpointError,
@@ -145,6 +145,8 @@ def _fit_and_test(cfg: DictConfig, run_dir: Path, ckpt_path: Any) -> dict[str, A
     monitor = "val/loss" if select_by_loss else "val/abs_rel"
     loggers = _build_loggers(cfg, run_dir)
     callbacks, checkpoint = _build_callbacks(cfg, ckpt_dir, monitor, with_loggers=bool(loggers))
+    clock = RunClock(started)  # the run's time through resumes: kept in its checkpoints
+    callbacks.append(clock)
     hparams = _hyperparameters(cfg)
     for logger in loggers:
         logger.log_hyperparams(hparams)
@@ -211,7 +213,10 @@ def _fit_and_test(cfg: DictConfig, run_dir: Path, ckpt_path: Any) -> dict[str, A
             "per_process": getattr(module, "train_batch_per_process", None),
             "processes": int(trainer.world_size),
         },
-        "wall_time_s": round(time.perf_counter() - started, 1),
+        # Every invocation that trained this run (up to the checkpoint each resume started from), and how much of
+        # it came before this one's resume (0 for a run trained in one go).
+        "wall_time_s": round(clock.elapsed_s(), 1),
+        "wall_time_before_resume_s": round(clock.carried_s, 1),
         "host": host_summary(),
         "config": config_summary(cfg),
     }
