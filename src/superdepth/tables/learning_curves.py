@@ -73,17 +73,33 @@ def plot_learning_curves(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     colours: dict[str, Any] = {}
+    # A colour per row, a line style per seed: the seeds of a row are told apart where their curves cross.
+    seeds = sorted({seed for _, seed, _ in curves if seed is not None})
+    styles = {seed: ("-", "--", ":", "-.")[i % 4] for i, seed in enumerate(seeds)}
     figure, axes = plt.subplots(figsize=(7, 4.5))
-    for name, _, points in curves:
+    for name, seed, points in curves:
         first = name not in colours
         colour = colours.setdefault(name, f"C{len(colours) % 10}")
         steps, values = zip(*points)
-        axes.plot(steps, values, color=colour, marker="o", markersize=3, linewidth=1.2, label=name if first else None)
+        axes.plot(
+            steps,
+            values,
+            color=colour,
+            linestyle=styles.get(seed, "-"),
+            marker="o",
+            markersize=3,
+            linewidth=1.2,
+            label=name if first else None,
+        )
     axes.set_xlabel("training step")
     axes.set_ylabel(tag)
     axes.set_title(title or f"{tag} during training")
     axes.grid(True, linewidth=0.3)
-    axes.legend(loc="best", fontsize=8)
+    rows_legend = axes.legend(loc="upper right", fontsize=8)
+    if len(seeds) > 1:
+        handles = [axes.plot([], [], color="grey", linestyle=styles[seed])[0] for seed in seeds]
+        axes.legend(handles, [f"seed {seed}" for seed in seeds], loc="upper center", fontsize=8)
+        axes.add_artist(rows_legend)
     figure.tight_layout()
     figure.savefig(path, dpi=100)
     plt.close(figure)
