@@ -37,6 +37,9 @@ alignment: none
 median_scaling: false
 # Godard's test-time flip post-processing of the checkpoint's predictions.
 post_process: false
+# task=depth: the split scored, test (the paper's tables) or val (the split training selects checkpoints by, to
+# compare with the run's val/abs_rel; no model should be tuned on test).
+split: test
 # Test images per batch.
 batch_size: 4
 # null: cuda when available, else cpu.

@@ -28,14 +28,14 @@ def world_root(tiny_world) -> Path:
     return tiny_world
 
 
-def _test_ground_truths(world_root: Path) -> list[np.ndarray]:
+def _test_ground_truths(world_root: Path, split: str = "test") -> list[np.ndarray]:
     import hydra
 
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("train", overrides=["resolution=128x64", f"data.world_root={world_root}", *WORLD])
     datamodule = hydra.utils.instantiate(cfg.data)
-    datamodule.setup("test")
-    dataset = datamodule.datasets["test"]
+    datamodule.setup({"test": "test", "val": "validate"}[split])
+    dataset = datamodule.datasets[split]
     return [dataset[i]["gt_depth"][0].numpy() for i in range(len(dataset))]
 
 
@@ -95,6 +95,7 @@ def test_known_prediction_gives_the_analytic_metrics_through_the_cli(world_root,
         "median_scaling": False,
         "alignment": "none",
         "post_process": False,
+        "split": "test",
     }
     row = (tmp_path / "out" / "depth_metrics.md").read_text().splitlines()[-1]
     assert row.startswith("| gt_x0.9 | 0.100 |")
@@ -128,6 +129,25 @@ def test_per_image_rows_give_each_images_known_errors_in_split_order(world_root,
     for key, value in written["metrics"].items():
         if key in rows[0]:
             assert np.mean([float(r[key]) for r in rows]) == pytest.approx(value, abs=1e-5), key
+
+
+def test_split_val_scores_the_validation_split_and_says_so(world_root, tmp_path):
+    test_gts, val_gts = _test_ground_truths(world_root), _test_ground_truths(world_root, "val")
+    assert len(val_gts) != len(test_gts) or any(not np.array_equal(a, b) for a, b in zip(val_gts, test_gts))
+    # Exact on the val split, 0.8 x GT per image: a prediction meant for the test split would not score this.
+    predictions = tmp_path / "pred.npz"
+    np.savez_compressed(predictions, **{f"depth_{i:05d}": 0.8 * gt for i, gt in enumerate(val_gts)})
+    args = [f"predictions={predictions}", "data=synthetic", f"data.world_root={world_root}", *WORLD]
+    result = _cli(*args, f"output_dir={tmp_path / 'out'}", "progress_bar=false", "split=val", "per_image=true")
+    assert result.returncode == 0, result.stderr[-3000:]
+    written = json.loads((tmp_path / "out" / "depth_metrics.json").read_text())
+    assert written["protocol"]["split"] == "val"
+    assert written["metrics"]["num_images"] == len(val_gts)
+    assert written["metrics"]["abs_rel"] == pytest.approx(0.2, rel=1e-5)
+    with (tmp_path / "out" / "depth_per_image.csv").open() as handle:
+        assert len(list(csv.DictReader(handle))) == len(val_gts)
+    bad = _cli(*args, f"output_dir={tmp_path / 'bad'}", "progress_bar=false", "split=train")
+    assert bad.returncode != 0 and "split=train: must be one of test, val" in bad.stderr
 
 
 def test_median_scaling_recovers_a_scaled_prediction(world_root, tmp_path):

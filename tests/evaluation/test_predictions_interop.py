@@ -241,6 +241,7 @@ def test_lsq_scale_recovers_a_known_scale(world_root, gts, tmp_path):
         "median_scaling": False,
         "alignment": "lsq_scale",
         "post_process": False,
+        "split": "test",
     }
     assert result["predictions"]["kind"] == "depth"  # depth_00000 ... keys, kind left null
 

@@ -115,6 +115,8 @@ def _crop(crop: str | None, datamodule: Any) -> str | None:
 
 
 PER_IMAGE_FILE = "depth_per_image.csv"
+# split= and the Lightning stage that builds it
+_SPLIT_STAGES = {"test": "test", "val": "validate"}
 _IMAGE_KEYS = ("index", "drive", "frame", "camera")
 
 
@@ -152,11 +154,15 @@ def write_per_image_csv(path: Path, images: Sequence[Mapping[str, Any]], errors:
 
 
 def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
-    """Score a checkpoint (or a predictions file) on the test split; returns what ``depth_metrics.json`` holds."""
+    """Score a checkpoint (or a predictions file) on the test split (``split=val``: the validation split, the one
+    training selects its checkpoints by); returns what ``depth_metrics.json`` holds."""
     # superdepth.metrics pulls in torchmetrics (~1.4 s): kept off the start-up of superdepth-eval
     from superdepth.metrics.depth import DepthMetrics
 
     alignment = _alignment(cfg)
+    split = cfg.get("split", "test")
+    if split not in _SPLIT_STAGES:
+        raise ConfigError(f"split={split}: must be one of {', '.join(_SPLIT_STAGES)}")
     if cfg.checkpoint is not None:
         for key in ("predictions_kind", "pred_depth_scale"):
             if cfg.get(key) is not None:
@@ -174,7 +180,9 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
             reading = {"kind": kind, "pred_depth_scale": scale, "stacked": predictions.stacked}
         datamodule = hydra.utils.instantiate(evaluation_data_config(cfg, run_cfg))
         datamodule.prepare_data()
-        datamodule.setup("test")
+        datamodule.setup(_SPLIT_STAGES[split])
+        if split not in getattr(datamodule, "datasets", {split: None}):
+            raise ConfigError(f"split={split}: the data config has no {split} split")
         crop = _crop(cfg.crop, datamodule)
         per_image = bool(cfg.get("per_image", False))
         metric = DepthMetrics(
@@ -185,7 +193,7 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
             per_image=per_image,
             sync_on_compute=False,
         )
-        loader = datamodule.test_dataloader()
+        loader = datamodule.val_dataloader() if split == "val" else datamodule.test_dataloader()
         images: list[dict[str, Any]] = []  # which image each per-image row is, in the order scored
         if module is not None:
             module.eval_post_process = bool(cfg.post_process)
@@ -221,6 +229,7 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
             "median_scaling": alignment == "median",
             "alignment": alignment,
             "post_process": bool(cfg.post_process),
+            "split": split,
         },
         "source": str(cfg.checkpoint if cfg.checkpoint is not None else cfg.predictions),
         "name": cfg.name,
