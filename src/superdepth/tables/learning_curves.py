@@ -69,6 +69,7 @@ def plot_learning_curves(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # after matplotlib.use("Agg")
+    from matplotlib.lines import Line2D
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -97,7 +98,7 @@ def plot_learning_curves(
     axes.grid(True, linewidth=0.3)
     rows_legend = axes.legend(loc="upper right", fontsize=8)
     if len(seeds) > 1:
-        handles = [axes.plot([], [], color="grey", linestyle=styles[seed])[0] for seed in seeds]
+        handles = [Line2D([], [], color="grey", linestyle=styles[seed]) for seed in seeds]
         axes.legend(handles, [f"seed {seed}" for seed in seeds], loc="upper center", fontsize=8)
         axes.add_artist(rows_legend)
     figure.tight_layout()
