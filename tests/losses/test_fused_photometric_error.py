@@ -82,7 +82,9 @@ def test_the_fused_error_keeps_fewer_maps_for_backward():
 
     fused = kept(lambda r: photometric_error(target, r, 0.85, moments))
     composite = kept(lambda r: _composite(target, r, 0.85, moments))
-    assert fused <= 7 * image_bytes < composite, (fused / image_bytes, composite / image_bytes)
+    # Three maps of its own (mu_y and SSIM's factors b and d, which took box means); the elementwise rest of SSIM is
+    # recomputed in the backward pass.
+    assert fused <= 3 * image_bytes < composite, (fused / image_bytes, composite / image_bytes)
 
 
 def test_autocast_leaves_the_fused_error_in_float32():

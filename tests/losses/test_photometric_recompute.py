@@ -62,11 +62,11 @@ def test_recomputing_keeps_a_fraction_of_the_bytes_for_backward():
         loss_fn = StereoLoss(recompute_photometric=recompute)
         _, kept[recompute] = _saved_bytes(functools.partial(loss_fn, disparities, target, source))
     image_bytes = 2 * 3 * 16 * 24 * 4
-    # The plain loss keeps seven image-sized maps per level for SSIM and L1 (the fused error's); recomputing keeps
-    # the inputs of each level's error (its reconstruction; the shared target and its moments) and the warp's and
-    # the regularisers' own.
-    assert kept[False] - kept[True] >= 4 * 6 * image_bytes, kept
-    assert kept[True] < kept[False] / 2, kept
+    # The plain loss keeps three image-sized maps per level of its own for SSIM (the fused error's mu_y, b, d) on top
+    # of what recomputing keeps: the inputs of each level's error (its reconstruction; the shared target and its
+    # moments) and the warp's and the regularisers' own (about 26 against 13 maps here).
+    assert kept[False] - kept[True] >= 4 * 3 * image_bytes, kept
+    assert kept[True] < kept[False] * 0.6, kept
 
 
 def test_without_a_graph_nothing_is_checkpointed():

@@ -93,9 +93,9 @@ class StereoLoss(nn.Module):
             (monodepth2); off by default, as in the paper.
         recompute_photometric: in training, keep only each level's reconstruction for the backward pass and
             recompute its photometric error map (SSIM's local moments and products, the L1 term) there
-            (``torch.utils.checkpoint``): the same values and gradients, the fused error's seven full-size
-            float32 maps no longer kept per level, and one more evaluation of the error maps per step (at
-            1024x384: 0.54 GB less peak memory for an 18 % longer step, docs/training.md).
+            (``torch.utils.checkpoint``): the same values and gradients, the fused error's three full-size
+            float32 maps no longer kept per level, and one more evaluation of the error maps per step
+            (docs/training.md has the measurements).
     """
 
     def __init__(

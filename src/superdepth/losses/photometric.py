@@ -108,25 +108,33 @@ def ssim(x: Tensor, y: Tensor, x_moments: tuple[Tensor, Tensor] | None = None) -
     return numerator / denominator
 
 
-def _ssim_parts(target: Tensor, reconstruction: Tensor, mu_x: Tensor, sigma_x: Tensor) -> tuple[Tensor, ...]:
-    """SSIM's per-pixel pieces, written in place where a fresh tensor allows (no graph is recorded here):
-    ``mu_y``, the numerator's factors ``a = 2 mu_x mu_y + C1`` and ``b = 2 sigma_xy + C2``, the denominator's
-    ``c = mu_x^2 + mu_y^2 + C1`` and ``d = sigma_x + sigma_y + C2``, ``c * d`` and SSIM ``a b / (c d)``."""
+def _ssim_moments(target: Tensor, reconstruction: Tensor, mu_x: Tensor, sigma_x: Tensor) -> tuple[Tensor, ...]:
+    """The pieces of SSIM that need box means of the reconstruction, written in place where a fresh tensor allows
+    (no graph is recorded here): ``mu_y``, the numerator's factor ``b = 2 sigma_xy + C2`` and the denominator's
+    factor ``d = sigma_x + sigma_y + C2``."""
     mu_y = _box_mean_forward(reconstruction)
     sigma_y = _box_mean_forward(reconstruction * reconstruction).sub_(mu_y * mu_y)
-    sigma_xy = _box_mean_forward(target * reconstruction).sub_(mu_x * mu_y)
-    a = (2.0 * mu_x).mul_(mu_y).add_(SSIM_C1)
-    b = sigma_xy.mul_(2.0).add_(SSIM_C2)
-    c = torch.addcmul(mu_x * mu_x, mu_y, mu_y).add_(SSIM_C1)
+    b = _box_mean_forward(target * reconstruction).sub_(mu_x * mu_y).mul_(2.0).add_(SSIM_C2)
     d = sigma_y.add_(sigma_x).add_(SSIM_C2)
+    return mu_y, b, d
+
+
+def _ssim_from_moments(mu_x: Tensor, mu_y: Tensor, b: Tensor, d: Tensor) -> tuple[Tensor, ...]:
+    """The per-pixel rest of SSIM from its moments, a few elementwise ops: the numerator's factor
+    ``a = 2 mu_x mu_y + C1``, the denominator's ``c = mu_x^2 + mu_y^2 + C1``, ``c * d`` and SSIM ``a b / (c d)``.
+    The backward pass calls it again with the same tensors, so it recomputes these maps to the bit."""
+    a = (2.0 * mu_x).mul_(mu_y).add_(SSIM_C1)
+    c = torch.addcmul(mu_x * mu_x, mu_y, mu_y).add_(SSIM_C1)
     cd = c * d
-    return mu_y, a, b, c, d, cd, a * b / cd
+    return a, c, cd, a * b / cd
 
 
 class _PhotometricError(torch.autograd.Function):
     """:func:`photometric_error` for a reconstruction that needs a gradient (and a target that does not), with a
     hand-written backward pass: autograd's through the composite ops keeps about a dozen image-sized maps per
-    call and runs one kernel per op and its derivative; this keeps seven and runs fewer, in place where it can.
+    call and runs one kernel per op and its derivative; this keeps three of its own (``mu_y``, ``b``, ``d``: the
+    ones that took box means to compute) besides its inputs, recomputes the elementwise rest of SSIM in the
+    backward pass (four maps, a few flops per element), and runs fewer kernels, in place where it can.
 
     Backward, with ``g`` the upstream gradient over the channels and ``s`` SSIM: the clipped ``(1 - s) / 2``
     passes ``-alpha g / 2`` where it is inside [0, 1] (torch's clamp rule); ``s = a b / (c d)`` gives
@@ -137,16 +145,18 @@ class _PhotometricError(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, target: Tensor, reconstruction: Tensor, mu_x: Tensor, sigma_x: Tensor, alpha: float) -> Tensor:
-        parts = _ssim_parts(target, reconstruction, mu_x, sigma_x)
+        mu_y, b, d = _ssim_moments(target, reconstruction, mu_x, sigma_x)
+        s = _ssim_from_moments(mu_x, mu_y, b, d)[-1]
         ctx.alpha = alpha
-        ctx.save_for_backward(target, reconstruction, mu_x, *parts)
-        dissimilarity = (1.0 - parts[-1]).mul_(0.5).clamp_(0.0, 1.0).mean(dim=1, keepdim=True)
+        ctx.save_for_backward(target, reconstruction, mu_x, mu_y, b, d)
+        dissimilarity = (1.0 - s).mul_(0.5).clamp_(0.0, 1.0).mean(dim=1, keepdim=True)
         l1 = (target - reconstruction).abs_().mean(dim=1, keepdim=True)
         return dissimilarity.mul_(alpha).add_(l1, alpha=1.0 - alpha)
 
     @staticmethod
     def backward(ctx, grad: Tensor) -> tuple[Tensor | None, ...]:
-        target, reconstruction, mu_x, mu_y, a, b, c, d, cd, s = ctx.saved_tensors
+        target, reconstruction, mu_x, mu_y, b, d = ctx.saved_tensors
+        a, c, cd, s = _ssim_from_moments(mu_x, mu_y, b, d)
         alpha = ctx.alpha
         grad = grad / target.shape[1]  # the mean over the channels
         half = (1.0 - s).mul_(0.5)
