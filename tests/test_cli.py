@@ -44,6 +44,17 @@ def test_every_console_script_answers_help(script):
     assert "usage" in result.stdout.lower() or "== config ==" in result.stdout or "Powered by Hydra" in result.stdout
 
 
+def test_train_help_answers_without_importing_lightning():
+    # Lightning imports for seconds (torchmetrics and torch._dynamo with it): `superdepth-train --help` need not wait.
+    code = (
+        "import sys; from superdepth.cli.train import main; sys.argv = ['superdepth-train', '--help']; main(); "
+        "print('lightning' in sys.modules)"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.splitlines()[-1] == "False"
+
+
 def test_the_tables_command_names_its_drivers_and_refuses_an_unknown_one():
     from superdepth.cli.tables import main
 

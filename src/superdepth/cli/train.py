@@ -15,7 +15,6 @@ from superdepth.cli.config_help import answer_help
 from superdepth.config import CONF_DIR
 from superdepth.errors import report_user_errors
 from superdepth.extras import require
-from superdepth.train import run
 
 __all__ = ["main"]
 
@@ -26,6 +25,10 @@ SUBMITIT_LAUNCHERS = ("slurm", "submitit_slurm", "submitit_local")
 @hydra.main(config_path=str(CONF_DIR), config_name="train", version_base="1.3")
 @report_user_errors("superdepth-train")
 def _hydra_main(cfg: DictConfig) -> float | None:
+    # Lightning (and torchmetrics, torch._dynamo with it) takes ~5 s to import: `--help`, the launcher check and
+    # Hydra's own override errors answer without it.
+    from superdepth.train import run
+
     result = run(cfg)
     # The return value is what Hydra's sweepers optimise: lower abs_rel is better.
     return result["test"].get("abs_rel")
