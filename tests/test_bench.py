@@ -5,12 +5,13 @@ be there, positive, or consistent with the counts it was derived from."""
 from __future__ import annotations
 
 import json
+import mmap
 import subprocess
 
 import pytest
 import torch
 
-from superdepth import bench, profiling
+from superdepth import bench, host_malloc, profiling
 from superdepth.cli import bench as bench_cli
 
 from helpers import REPO_ROOT
@@ -341,16 +342,31 @@ def test_the_command_line_crosses_encoder_checkpointing_and_passes_onnx(canned, 
     assert "| onnxruntime ms/img |" in (tmp_path / "bench.md").read_text()
 
 
+def _touched_mapping(mib: int) -> mmap.mmap:
+    """``mib`` MiB of fresh anonymous memory, every page written: resident memory the process did not have
+    before, whatever its allocator keeps (a tensor of this size may reuse freed heap pages that are resident
+    already, and then raises no high-water mark)."""
+    mapping = mmap.mmap(-1, mib * 2**20)
+    for offset in range(0, len(mapping), mmap.PAGESIZE):
+        mapping[offset] = 1
+    return mapping
+
+
 def test_the_peak_memory_window_forgets_what_came_before_it():
-    big = torch.ones(2**27)  # 512 MiB, touched
-    del big  # a block this size is its own mapping: freed at once
+    # Freed heap memory that glibc keeps resident, as it does after any training in this process (host_malloc
+    # keeps up to 2 GiB): the allocation below must not depend on it (it made this test fail in CI with tensors).
+    assert host_malloc.tune_glibc_malloc()
+    warm = [torch.ones(2**22) for _ in range(24)]  # 24 x 16 MiB, below the 32 MiB mmap threshold: heap
+    del warm
+    big = _touched_mapping(512)
+    big.close()  # unmapped: gone from the resident set at once
     before = bench.peak_memory_gb("cpu")
     assert bench.reset_peak_memory("cpu")
     window = bench.peak_memory_gb("cpu")
     assert window < before - 0.4  # the freed 512 MiB was in the old window only
-    kept = torch.ones(2**26)  # 256 MiB inside the new window
+    kept = _touched_mapping(256)  # inside the new window
     assert bench.peak_memory_gb("cpu") > window + 0.2
-    del kept
+    kept.close()
 
 
 def test_the_loss_recomputation_is_a_setting_of_the_step_and_of_the_command_line(canned, tmp_path):
