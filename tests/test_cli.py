@@ -63,6 +63,18 @@ def test_the_tables_command_names_its_drivers_and_refuses_an_unknown_one():
     assert main([]) == 2
 
 
+def test_the_tables_command_lists_its_drivers_without_importing_torch():
+    # The pose probe imports torch and, through the system, Lightning (~7 s): only the driver that runs needs its own.
+    code = (
+        "import sys; from superdepth.cli.tables import main; code = main(['--help']); "
+        "print(code, 'torch' in sys.modules)"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.splitlines()[-1] == "0 False"
+    assert "ablation" in result.stdout and "odometry" in result.stdout
+
+
 HYDRA_ENTRY_POINTS = {
     "superdepth-train": "train",
     "superdepth-eval": "eval",

@@ -7,18 +7,19 @@ The drivers live in :mod:`superdepth.tables`; ``experiments/*.py`` are the same 
 
 from __future__ import annotations
 
+import importlib
 import sys
-from collections.abc import Callable, Sequence
-
-from superdepth.tables import ablation, odometry_table, pose_probe, resolution_sweep
+from collections.abc import Sequence
 
 __all__ = ["DRIVERS", "main"]
 
-DRIVERS: dict[str, tuple[Callable[[Sequence[str] | None], int], str]] = {
-    "ablation": (ablation.main, "Table 1: Ours, Ours-SP, Ours-FA, Ours-SP+FA"),
-    "sweep": (resolution_sweep.main, "Fig. 3: the metrics against the input resolution"),
-    "odometry": (odometry_table.main, "Table 2: the pose stage and a constant-velocity baseline"),
-    "probe": (pose_probe.main, "the pose net alone, on the true or a model's depth"),
+# name -> (the driver's module under superdepth.tables, one line of help). The module is imported only when its
+# driver runs: the pose probe alone imports torch and Lightning (seconds), which the usage text does not need.
+DRIVERS: dict[str, tuple[str, str]] = {
+    "ablation": ("ablation", "Table 1: Ours, Ours-SP, Ours-FA, Ours-SP+FA"),
+    "sweep": ("resolution_sweep", "Fig. 3: the metrics against the input resolution"),
+    "odometry": ("odometry_table", "Table 2: the pose stage and a constant-velocity baseline"),
+    "probe": ("pose_probe", "the pose net alone, on the true or a model's depth"),
 }
 
 
@@ -38,7 +39,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if name not in DRIVERS:
         print(f"superdepth-tables: unknown table {name!r}\n{_usage()}", file=sys.stderr)
         return 2
-    return DRIVERS[name][0](rest)
+    # A fixed name from DRIVERS above, never one from the command line.
+    driver = importlib.import_module(f"superdepth.tables.{DRIVERS[name][0]}")
+    return driver.main(rest)
 
 
 if __name__ == "__main__":
