@@ -200,3 +200,44 @@ def test_bad_calibration_values_and_binary_files_are_calibration_errors(tmp_path
     with pytest.raises(CalibrationError, match=expected):
         read_odometry_calibration(calib)
     assert issubclass(CalibrationError, SuperDepthError)
+
+
+# 8. An exported ground-truth file must hold the split's lines, in order, and maps of its images' size, finite and
+# >= 0: a file of the same length from another split, or of cropped maps, scored every image against wrong depths.
+def _exported_gt(root, tmp_path, lines):
+    split = write_split(tmp_path / "test_files.txt", lines)
+    return split, export_gt_depths(root, split, tmp_path / "gt.npz", progress=False)
+
+
+def test_a_ground_truth_file_of_another_split_of_the_same_length_is_refused(tmp_path):
+    root = write_raw_tree(tmp_path / "raw", {DRIVE: 3}, oxts=False)
+    _, gt = _exported_gt(root, tmp_path, [f"{DRIVE} 0 l", f"{DRIVE} 1 l", f"{DRIVE} 2 l"])
+    reordered = write_split(tmp_path / "other.txt", [f"{DRIVE} 0 l", f"{DRIVE} 2 l", f"{DRIVE} 1 l"])
+    expected = rf"gt\.npz: depth map 1 is of '{DRIVE} 1 l' but line 2 of .*other\.txt is '{DRIVE} 2 l'"
+    with pytest.raises(DataError, match=expected):
+        KittiRawDataset(root, reordered, height=H, width=W, gt=gt)
+    # The same lines written another way (zero-padded frames) are the same split.
+    padded = write_split(tmp_path / "padded.txt", [f"{DRIVE} {f:010d} l" for f in range(3)])
+    assert len(KittiRawDataset(root, padded, height=H, width=W, gt=gt)) == 3
+
+
+@pytest.mark.parametrize(
+    ("bad_map", "message"),
+    [
+        (np.ones((16, 44), np.float32), r"is 44x16 px, but S_rect_02 of .* is 48x16 px"),
+        (np.full((16, 48), np.nan, np.float32), r"holds 768 non-finite value\(s\)"),
+        (np.full((16, 48), -1.0, np.float32), r"holds 768 negative depth\(s\)"),
+    ],
+    ids=["cropped", "nan", "negative"],
+)
+def test_a_ground_truth_map_of_another_size_or_with_bad_values_is_refused(tmp_path, bad_map, message):
+    root = write_raw_tree(tmp_path / "raw", {DRIVE: 2}, oxts=False)
+    split, gt = _exported_gt(root, tmp_path, [f"{DRIVE} 0 l", f"{DRIVE} 1 l"])
+    with np.load(gt, allow_pickle=False) as npz:
+        arrays = {name: npz[name] for name in npz.files}
+    arrays["depth_00001"] = bad_map
+    np.savez_compressed(gt, **arrays)
+    dataset = KittiRawDataset(root, split, height=H, width=W, gt=gt)
+    assert dataset[0]["gt_depth"].shape == (1, 16, 48)
+    with pytest.raises(DataError, match=rf"gt\.npz: depth map 1 \('depth_00001'\) {message}"):
+        dataset[1]

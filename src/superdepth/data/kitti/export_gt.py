@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from superdepth.data.kitti.gt_npz import KEY_FORMAT, count_gt_npz, read_gt_npz, read_gt_npz_item
+from superdepth.data.kitti.gt_npz import KEY_FORMAT, count_gt_npz, read_gt_npz, read_gt_npz_item, split_line_text
 from superdepth.data.kitti.raw import RawLayout
 from superdepth.data.kitti.splits import check_files_exist, check_inside_root, read_split_file
 
@@ -67,7 +67,7 @@ def export_gt_depths(
             print(f"exported {i + 1}/{len(entries)} ground-truth depth maps", file=sys.stderr)
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
-    lines = np.array([f"{e.folder} {e.frame} {e.side}" for e in entries])
+    lines = np.array([split_line_text(e.folder, e.frame, e.side) for e in entries])
     if output_format == "monodepth2":
         data = np.empty(len(depths), dtype=object)
         data[:] = depths

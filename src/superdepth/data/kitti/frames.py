@@ -20,7 +20,7 @@ import torch
 from PIL import Image, ImageOps
 from torch.utils.data import Dataset
 
-from superdepth.data.kitti.gt_npz import count_gt_npz, read_gt_npz_item
+from superdepth.data.kitti.gt_npz import KEY_FORMAT, count_gt_npz, read_gt_npz_item, read_gt_npz_lines, split_line_text
 from superdepth.data.kitti.splits import MissingFilesError, SplitEntry, check_files_exist, check_inside_root
 from superdepth.data.transforms import (
     flip_with_swap,
@@ -285,7 +285,7 @@ class StereoFrameDataset(Dataset):
             poses = all(layout.has_poses(folder, self._cache) for folder in folders)
         self.with_poses = bool(poses)
         if self.gt_npz is not None:
-            self._check_gt_npz(len(entries))
+            self._check_gt_npz(entries)
         if validate:
             self.validate()
 
@@ -376,15 +376,48 @@ class StereoFrameDataset(Dataset):
             if self.with_poses:
                 self.layout.camera_to_world(folder, entry.camera, entry.frame)  # reads and checks the poses
 
-    def _check_gt_npz(self, num_entries: int) -> None:
+    def _check_gt_npz(self, entries: Sequence[SplitEntry]) -> None:
+        """The exported file holds one map per line of the split, written from the same lines in the same order
+        (a map is looked up by its line's position, so a file of another split of the same length would score
+        every image against another image's depths)."""
         if not self.gt_npz.is_file():
             raise MissingFilesError(f"ground-truth file not found: {self.gt_npz}", [])
         count = count_gt_npz(self.gt_npz)
-        if count != num_entries:
+        if count != len(entries):
             raise ValueError(
-                f"{self.gt_npz} holds {count} depth maps but split {self.samples[0].entry.split_file} has "
-                f"{num_entries} lines; export it from the same split (superdepth-export-gt)"
+                f"{self.gt_npz} holds {count} depth maps but split {entries[0].split_file} has "
+                f"{len(entries)} lines; export it from the same split (superdepth-export-gt)"
             )
+        recorded = read_gt_npz_lines(self.gt_npz)
+        if recorded is None:
+            log.warning("%s records no split lines: only its number of maps was checked against the split", self.gt_npz)
+            return
+        for index, (line, entry) in enumerate(zip(recorded, entries)):
+            expected = split_line_text(entry.folder, entry.frame, entry.side)
+            if line != expected:
+                raise DataError(
+                    f"{self.gt_npz}: depth map {index} is of {line!r} but line {entry.line_number} of "
+                    f"{entry.split_file} is {expected!r}; export it from this split (superdepth-export-gt)"
+                )
+
+    def _check_gt_depth(self, depth: np.ndarray, sample: _Sample, where: str) -> np.ndarray:
+        """``depth`` if it is a 2-D map of the image's size (the metrics scale the focal length to the map's width
+        and compare it pixel for pixel with the prediction resized to it), finite and >= 0 (0 = no measurement),
+        else a ``DataError`` naming ``where``."""
+        (width, height), source = self.layout.image_size(sample.entry.folder, sample.entry.camera)
+        if depth.ndim != 2 or depth.shape != (height, width):
+            size = f"{depth.shape[1]}x{depth.shape[0]} px" if depth.ndim == 2 else f"of shape {tuple(depth.shape)}"
+            raise DataError(
+                f"{where} is {size}, but {source} is {width}x{height} px; "
+                "ground truth must cover the whole image (not a crop)"
+            )
+        non_finite = int(np.count_nonzero(~np.isfinite(depth)))
+        if non_finite:
+            raise DataError(f"{where} holds {non_finite} non-finite value(s); depths are metres, 0 where none")
+        negative = int(np.count_nonzero(depth < 0))
+        if negative:
+            raise DataError(f"{where} holds {negative} negative depth(s); depths are metres, 0 where none")
+        return depth
 
     def __len__(self) -> int:
         return len(self.samples)
@@ -423,8 +456,13 @@ class StereoFrameDataset(Dataset):
             if self._gt_file is None or self._gt_file_pid != os.getpid():
                 self._gt_file = np.load(self.gt_npz, allow_pickle=False)
                 self._gt_file_pid = os.getpid()
-            return read_gt_npz_item(self._gt_file, sample.index, self.gt_npz)
-        return self.layout.gt_depth(entry.folder, entry.camera, entry.frame, self.gt_source, vel_depth=self.vel_depth)
+            depth = read_gt_npz_item(self._gt_file, sample.index, self.gt_npz)
+            where = f"{self.gt_npz}: depth map {sample.index} ({KEY_FORMAT.format(sample.index)!r})"
+            return self._check_gt_depth(depth, sample, where)
+        depth = self.layout.gt_depth(entry.folder, entry.camera, entry.frame, self.gt_source, vel_depth=self.vel_depth)
+        files = self.layout.gt_files(entry.folder, entry.camera, entry.frame, self.gt_source)
+        where = f"{files[0]}: ground-truth depth" if files else f"{entry.split_file}:{entry.line_number}: ground truth"
+        return self._check_gt_depth(depth, sample, where)
 
     def __getitem__(self, index: int) -> dict[str, object]:
         sample = self.samples[index]
