@@ -37,6 +37,10 @@ alignment: none
 median_scaling: false
 # Godard's test-time flip post-processing of the checkpoint's predictions.
 post_process: false
+# checkpoint= only: the stereo baseline (metres) that turns disparity into depth, z = f B / d. null: each drive's
+# calibrated baseline (P_rect_02 / P_rect_03; 0.5327 m on KITTI's 2011_09_26). 0.54: KITTI's nominal rig distance,
+# which the evaluation code of Godard et al. (CVPR 2017) and monodepth2 (its 5.4 factor) assume: their depth scale.
+stereo_baseline_m: null
 # task=depth: the split scored, test (the paper's tables) or val (the split training selects checkpoints by, to
 # compare with the run's val/abs_rel; no model should be tuned on test).
 split: test

@@ -19,6 +19,8 @@ evaluation:
   max_depth: 80.0
   median_scaling: false
   post_process: false
+  # null: each drive's calibrated baseline; 0.54: the nominal one of Godard's and monodepth2's evaluation code
+  stereo_baseline_m: null
 # The Dataset column: data choice -> the paper's abbreviation.
 dataset_labels: {synthetic: Synth, kitti_eigen: K, kitti_odometry: K}
 # stage picks the schedule; init_from names the variant whose best checkpoint the fine-tune starts from.

@@ -32,3 +32,5 @@ evaluation:
   max_depth: 80.0
   median_scaling: false
   post_process: false
+  # null: each drive's calibrated baseline; 0.54: the nominal one of Godard's and monodepth2's evaluation code
+  stereo_baseline_m: null

@@ -180,3 +180,40 @@ def test_eval_refuses_a_tampered_checkpoint_without_running_it(tmp_path):
 def test_needs_exactly_one_source(tmp_path):
     result = _cli(f"output_dir={tmp_path}", "progress_bar=false")
     assert result.returncode != 0 and "exactly one of checkpoint" in result.stderr
+
+
+def test_the_stereo_baseline_is_each_drives_calibrated_one_unless_the_protocol_names_one(one_step_checkpoint, tmp_path):
+    # Godard et al.'s and monodepth2's evaluation code take KITTI's nominal 0.54 m; the calibration gives 0.5327 m
+    # on 2011_09_26: stereo_baseline_m=0.54 reproduces their depth scale. Depth is f B / d: linear in B, so the
+    # per-image median ratio gt / pred halves when B doubles.
+    from superdepth.errors import ConfigError
+    from superdepth.evaluation.depth import evaluate_depth
+
+    def evaluate(name: str, *extra: str) -> dict:
+        overrides = [f"checkpoint={one_step_checkpoint}", f"output_dir={tmp_path / name}", "progress_bar=false"]
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = compose("eval", overrides=[*overrides, "num_workers=0", "device=cpu", "alignment=median", *extra])
+        return evaluate_depth(cfg)
+
+    calibrated = evaluate("calibrated")
+    (baseline,) = calibrated["protocol"]["stereo_baselines_used_m"]
+    assert calibrated["protocol"]["stereo_baseline_m"] is None and 0.4 < baseline < 0.7
+    doubled = evaluate("doubled", f"stereo_baseline_m={2 * baseline}")
+    assert doubled["protocol"]["stereo_baselines_used_m"] == [pytest.approx(2 * baseline)]
+    assert doubled["protocol"]["stereo_baseline_m"] == pytest.approx(2 * baseline)
+    ratio, doubled_ratio = calibrated["metrics"]["ratio_median"], doubled["metrics"]["ratio_median"]
+    assert doubled_ratio == pytest.approx(ratio / 2, rel=1e-5)
+    assert doubled["metrics"]["abs_rel"] == pytest.approx(calibrated["metrics"]["abs_rel"], abs=1e-5)  # median-aligned
+    # The model has no flip-augmentation layer and no post_process was asked for: no flip blend at all.
+    assert calibrated["protocol"]["flip_blend"] == "none"
+    for bad in ("0", "-0.54", "nan", "'0.54 m'"):
+        with pytest.raises(ConfigError, match=r"stereo_baseline_m=.*: a positive number of metres"):
+            evaluate("bad", f"stereo_baseline_m={bad}")
+
+
+def test_the_stereo_baseline_applies_to_a_checkpoint_only(world_root, tmp_path):
+    predictions = tmp_path / "pred.npz"
+    np.savez_compressed(predictions, depth_00000=np.ones((48, 160), np.float32))
+    args = [f"predictions={predictions}", "data=synthetic", f"data.world_root={world_root}", *WORLD]
+    result = _cli(*args, f"output_dir={tmp_path / 'out'}", "progress_bar=false", "stereo_baseline_m=0.54")
+    assert result.returncode != 0 and "stereo_baseline_m=0.54: applies to checkpoint= only" in result.stderr

@@ -153,6 +153,29 @@ def write_per_image_csv(path: Path, images: Sequence[Mapping[str, Any]], errors:
             writer.writerow([("" if image[k] is None else image[k]) for k in _IMAGE_KEYS] + cells)
 
 
+def _stereo_baseline(cfg: DictConfig) -> float | None:
+    """``stereo_baseline_m``: None (each drive's calibrated baseline) or a positive number of metres."""
+    value = cfg.get("stereo_baseline_m")
+    if value is None:
+        return None
+    if cfg.checkpoint is None:
+        raise ConfigError(f"stereo_baseline_m={value}: applies to checkpoint= only (predictions= are depths already)")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ConfigError(
+            f"stereo_baseline_m={value!r}: a positive number of metres (0.54: KITTI's nominal rig distance), "
+            "or null for each drive's calibrated baseline"
+        )
+    return float(value)
+
+
+def _flip_blend(module: Any, post_process: bool) -> str:
+    """Which flip blend the scored disparities carry: ``model`` (the flip-augmentation layer blends in every
+    forward pass, so ``post_process`` adds nothing), ``post_process`` (Godard's, at test time) or ``none``."""
+    if module.depth_net.enabled:
+        return "model"
+    return "post_process" if post_process else "none"
+
+
 def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
     """Score a checkpoint (or a predictions file) on the test split (``split=val``: the validation split, the one
     training selects its checkpoints by); returns what ``depth_metrics.json`` holds."""
@@ -167,6 +190,7 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
         for key in ("predictions_kind", "pred_depth_scale"):
             if cfg.get(key) is not None:
                 raise ConfigError(f"{key}={cfg.get(key)}: applies to predictions= only, not to a checkpoint")
+    stereo_baseline = _stereo_baseline(cfg)
     module, run_cfg, device = model_or_predictions(cfg, "predictions=PATH (.npz or .npy)")
     with contextlib.ExitStack() as stack:
         predictions, reading = None, None
@@ -195,13 +219,19 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
         )
         loader = datamodule.val_dataloader() if split == "val" else datamodule.test_dataloader()
         images: list[dict[str, Any]] = []  # which image each per-image row is, in the order scored
+        baselines: set[float] = set()  # the stereo baselines depth was computed with (metres)
         if module is not None:
             module.eval_post_process = bool(cfg.post_process)
+            if cfg.post_process and module.depth_net.enabled:
+                log.info("post_process=true: the model's flip-augmentation layer blends already; no second blend")
             metric.to(device)
             with torch.no_grad():
                 for batch in track(loader, description="evaluating", disable=not cfg.progress_bar):
                     if per_image:
                         images += _image_names(batch)
+                    if stereo_baseline is not None:
+                        batch["baseline"] = torch.full_like(batch["baseline"], stereo_baseline)
+                    baselines.update(round(float(b), 6) for b in batch["baseline"].tolist())
                     batch = {k: v.to(device) if torch.is_tensor(v) else v for k, v in batch.items()}
                     module.update_depth_metrics(metric, batch)
         else:
@@ -234,6 +264,11 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
         "source": str(cfg.checkpoint if cfg.checkpoint is not None else cfg.predictions),
         "name": cfg.name,
     }
+    if module is not None:
+        # The setting under its own key (None: the calibration), as the table drivers compare it to reuse a result.
+        result["protocol"]["stereo_baseline_m"] = stereo_baseline
+        result["protocol"]["stereo_baselines_used_m"] = sorted(baselines)
+        result["protocol"]["flip_blend"] = _flip_blend(module, bool(cfg.post_process))
     if reading is not None:
         result["predictions"] = reading
     if per_image:
