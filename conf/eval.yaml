@@ -27,7 +27,8 @@ name: model
 # garg (Garg et al., ECCV 2016, the paper's), eigen (Eigen et al., NIPS 2014) or null: where pixels count; auto:
 # garg for the KITTI layouts, null for data=stereo_folder (those crops are KITTI's image regions).
 crop: auto
-# Ground truth and predictions are clamped to [min_depth, max_depth] metres (80 m, or 50 m as some tables).
+# Ground truth outside (min_depth, max_depth) metres is not scored; predictions are clamped to that range (80 m, or
+# 50 m as some tables).
 min_depth: 1.0e-3
 max_depth: 80.0
 # Per-image alignment to the GT on the valid pixels: none, median, lsq_scale or lsq_scale_shift (least squares in
