@@ -44,15 +44,21 @@ def test_every_console_script_answers_help(script):
     assert "usage" in result.stdout.lower() or "== config ==" in result.stdout or "Powered by Hydra" in result.stdout
 
 
+def _fresh_python(code: str) -> list[str]:
+    """The stdout lines of ``code`` run in a new interpreter (what it imports starts from nothing); it must
+    succeed."""
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    return result.stdout.splitlines()
+
+
 def test_train_help_answers_without_importing_lightning():
     # Lightning imports for seconds (torchmetrics and torch._dynamo with it): `superdepth-train --help` need not wait.
     code = (
         "import sys; from superdepth.cli.train import main; sys.argv = ['superdepth-train', '--help']; main(); "
         "print('lightning' in sys.modules)"
     )
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stderr[-2000:]
-    assert result.stdout.splitlines()[-1] == "False"
+    assert _fresh_python(code)[-1] == "False"
 
 
 def test_the_tables_command_names_its_drivers_and_refuses_an_unknown_one():
@@ -69,10 +75,9 @@ def test_the_tables_command_lists_its_drivers_without_importing_torch():
         "import sys; from superdepth.cli.tables import main; code = main(['--help']); "
         "print(code, 'torch' in sys.modules)"
     )
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stderr[-2000:]
-    assert result.stdout.splitlines()[-1] == "0 False"
-    assert "ablation" in result.stdout and "odometry" in result.stdout
+    lines = _fresh_python(code)
+    assert lines[-1] == "0 False"
+    assert any("ablation" in line for line in lines) and any("odometry" in line for line in lines)
 
 
 HYDRA_ENTRY_POINTS = {
