@@ -70,6 +70,10 @@ align: none
 # segment gets t_rel / r_rel null (its ATE is still computed).
 segment_lengths: [100, 200, 300, 400, 500, 600, 700, 800]
 segment_step: 10
+# Snippet ATE (SfMLearner, Zhou et al., CVPR 2017): every window of this many consecutive frames of the chained
+# trajectory, relative to its first frame, with its own least-squares scale; the mean over windows (5: the
+# protocol of SfMLearner and monodepth2 on sequences 09 / 10). null: not computed.
+snippet_length: 5
 # Write plots/XX.png (top-down trajectory, prediction vs ground truth).
 plots: true
 

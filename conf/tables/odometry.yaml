@@ -3,8 +3,8 @@
 #    exists: the same run as its Ours-SP);
 # 2. the pose stage (pose_experiment) fine-tuned from it on `pose_data`;
 # 3. task=odometry of the pose stage on `data`, the evaluation data in the odometry layout, whose
-#    train_sequences / test_sequences are the Train / Test rows: per sequence t_rel / r_rel (KITTI devkit) and ATE
-#    of the model and of the constant-velocity baseline, with the train / test / overall averages, into
+#    train_sequences / test_sequences are the Train / Test rows: per sequence t_rel / r_rel (KITTI devkit), ATE and
+#    snippet ATE of the model and of the constant-velocity baseline, with the train / test / overall averages, into
 #    results/odometry.{md,tex,json} and results/odometry_<seq>.png.
 # Paper setting: DATA=kitti_odometry RES=1024x384 TRAINER=ddp_8xv100 (both stages on kitti_eigen).
 data: synthetic_odometry
@@ -49,6 +49,8 @@ evaluation:
   align: none
   segment_lengths: [100, 200, 300, 400, 500, 600, 700, 800]
   segment_step: 10
+  # SfMLearner's snippet ATE over every window of 5 frames (conf/eval.yaml); null: not computed.
+  snippet_length: 5
   # Overrides of the evaluation data (eval.data.KEY=VALUE), e.g. eval.data.root=/data/kitti_odometry/dataset
   # (default $KITTI_ODOMETRY); training ARGS never reach it except the synthetic world's.
   data: {}

@@ -124,12 +124,14 @@ def test_ground_truth_poses_score_zero_through_the_cli(tree, tmp_path, monkeypat
         ],
     )
     main()
-    assert "test: t_rel 0.0000 r_rel 0.0000 ate 0.0000  (sequences 01)" in capsys.readouterr().out
+    assert "test: t_rel 0.0000 r_rel 0.0000 ate 0.0000 snippet_ate 0.0000  (sequences 01)" in capsys.readouterr().out
     written = json.loads((tmp_path / "odometry_metrics.json").read_text())
+    assert written["protocol"]["snippet_length"] == 5
     for name, frames in (("00", STRAIGHT_FRAMES), ("01", CURVED_FRAMES)):
         entry = written["sequences"][name]
         assert entry["frames"] == frames and entry["num_segments"] > 0
-        for key in ("t_rel", "r_rel", "ate"):
+        assert entry["snippet_ate_stats"]["num_snippets"] == frames - 4
+        for key in ("t_rel", "r_rel", "ate", "snippet_ate"):
             assert entry[key] == pytest.approx(0.0, abs=1e-9), key
         np.testing.assert_allclose(
             read_poses(tmp_path / "trajectories" / f"{name}.txt"),
@@ -139,6 +141,19 @@ def test_ground_truth_poses_score_zero_through_the_cli(tree, tmp_path, monkeypat
     assert written["sequences"]["00"]["role"] == "train" and written["sequences"]["01"]["role"] == "test"
     assert written["averages"]["overall"]["sequences"] == ["00", "01"]
     assert (tmp_path / "plots" / "01.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _sfmlearner_snippet_ate(gt: np.ndarray, pred: np.ndarray, length: int) -> float:
+    """SfMLearner's compute_ate over every window, transcribed loop by loop: positions relative to the window's
+    first pose, first positions matched, one least-squares scale, sqrt(sum of squared errors) / frames."""
+    errors = []
+    for first in range(len(gt) - length + 1):
+        g = (np.linalg.inv(gt[first]) @ gt[first : first + length])[:, :3, 3]
+        q = (np.linalg.inv(pred[first]) @ pred[first : first + length])[:, :3, 3]
+        q = q + (g[0] - q[0])
+        scale = np.sum(g * q) / np.sum(q**2)
+        errors.append(np.sqrt(np.sum((q * scale - g) ** 2)) / length)
+    return float(np.mean(errors))
 
 
 def test_known_drifts_score_their_analytic_errors(tree, tmp_path):
@@ -164,6 +179,7 @@ def test_known_drifts_score_their_analytic_errors(tree, tmp_path):
     assert entry["r_rel"] == 0.0 and entry["num_segments"] == len(straight)
     ate = (scale - 1.0) * math.sqrt(np.mean(np.arange(STRAIGHT_FRAMES) ** 2.0))  # frame k is off by 0.01 k metres
     assert entry["ate"] == pytest.approx(ate, rel=1e-9)
+    assert entry["snippet_ate"] == pytest.approx(0.0, abs=1e-12)  # each window fits its own scale: 1 / 1.01
 
     curved = []
     for first in range(0, CURVED_FRAMES, 10):
@@ -174,6 +190,10 @@ def test_known_drifts_score_their_analytic_errors(tree, tmp_path):
     entry = result["sequences"]["01"]
     assert entry["num_segments"] == len(curved) and {int(k) for k in entry["per_length"]} == {100, 200}
     assert entry["r_rel"] == pytest.approx(math.degrees(np.mean(curved)) * 100.0, rel=1e-7)
+    gt_curved = relative_to_first(read_poses(tree / "poses" / "01.txt"))
+    pred_curved = relative_to_first(read_poses(predictions / "01.txt"))
+    assert entry["snippet_ate"] > 1e-4
+    assert entry["snippet_ate"] == pytest.approx(_sfmlearner_snippet_ate(gt_curved, pred_curved, 5), rel=1e-9)
 
     averages = result["averages"]
     assert averages["train"]["t_rel"] == result["sequences"]["00"]["t_rel"]
@@ -190,13 +210,15 @@ def test_known_drifts_score_their_analytic_errors(tree, tmp_path):
     assert f"{result['sequences']['00']['t_rel']:.2f}" in table[2]
     # The model's columns, then the constant-velocity baseline's (the mean motion of train sequence 00).
     assert table[0] == (
-        "| Seq | split | model t_rel (%) | model r_rel (°/100 m) | model ATE (m) | const. vel. t_rel (%) "
-        "| const. vel. r_rel (°/100 m) | const. vel. ATE (m) |"
+        "| Seq | split | model t_rel (%) | model r_rel (°/100 m) | model ATE (m) | model snippet ATE (m) "
+        "| const. vel. t_rel (%) | const. vel. r_rel (°/100 m) | const. vel. ATE (m) | const. vel. snippet ATE (m) |"
     )
-    baseline = result["baselines"]["constant_velocity"]
-    assert table[2].split(" | ")[5:] == [f"{baseline['sequences']['00'][k]:.2f}" for k in ("t_rel", "r_rel")] + [
-        f"{baseline['sequences']['00']['ate']:.2f} |"
+    baseline = result["baselines"]["constant_velocity"]["sequences"]["00"]
+    assert table[2].split(" | ")[6:] == [f"{baseline[k]:.2f}" for k in ("t_rel", "r_rel", "ate")] + [
+        f"{baseline['snippet_ate']:.2f} |"
     ]
+    notes = (tmp_path / "out" / "odometry_table.md").read_text()
+    assert "every window of 5 consecutive frames" in notes
 
 
 # The constant-velocity baseline.
@@ -298,7 +320,11 @@ def test_the_baseline_of_a_stop_and_go_drive_at_a_wrong_speed_scores_the_devkit_
     assert entry["ate"] == pytest.approx(math.sqrt(np.mean((WRONG_SPEED_M * frames - 2 * np.ceil(frames / 2)) ** 2)))
     assert result["sequences"]["02"]["t_rel"] == pytest.approx(0.0, abs=1e-9)  # the model column: the truth
     table = (tmp_path / "odometry_table.md").read_text()
-    assert "| 02 | test | 0.00 | 0.00 | 0.00 | " + f"{entry['t_rel']:.2f} | 0.00 | {entry['ate']:.2f} |" in table
+    row = f"| 02 | test | 0.00 | 0.00 | 0.00 | 0.00 | {entry['t_rel']:.2f} | 0.00 | {entry['ate']:.2f} | "
+    assert row + f"{entry['snippet_ate']:.2f} |" in table
+    # Every window of the stop-and-go drive covers 4 m in two 2 m jumps (2 0 2 0 or 0 2 0 2); the baseline moves
+    # in four equal steps, a shape that no scale matches.
+    assert entry["snippet_ate"] > 0.1
     assert "train sequence(s) 03 (39 steps: 1.500 m and 0.000° per frame)" in table
 
 
@@ -382,7 +408,10 @@ def test_a_pose_stage_checkpoint_runs_end_to_end(pose_checkpoint, tmp_path):
     for name, role in (("03", "train"), ("04", "test")):
         entry = written["sequences"][name]
         assert entry["role"] == role and entry["frames"] == 6 and entry["num_segments"] > 0
-        assert all(math.isfinite(entry[k]) and entry[k] >= 0 for k in ("t_rel", "r_rel", "ate", "length_m"))
+        assert all(
+            math.isfinite(entry[k]) and entry[k] >= 0 for k in ("t_rel", "r_rel", "ate", "snippet_ate", "length_m")
+        )
+        assert entry["snippet_ate_stats"]["num_snippets"] == 2  # frames 0-4 and 1-5
         rows = (tmp_path / "trajectories" / f"{name}.txt").read_text().splitlines()
         values = np.array([row.split() for row in rows], dtype=np.float64)
         assert values.shape == (6, 12) and np.isfinite(values).all()
@@ -393,7 +422,7 @@ def test_a_pose_stage_checkpoint_runs_end_to_end(pose_checkpoint, tmp_path):
     baseline = written["baselines"]["constant_velocity"]
     assert baseline["motion"]["train_sequences"] == ["03"] and baseline["motion"]["steps"] == 5
     assert set(baseline["sequences"]) == {"03", "04"} and baseline["sequences"]["04"]["role"] == "test"
-    assert all(math.isfinite(baseline["averages"]["overall"][k]) for k in ("t_rel", "r_rel", "ate"))
+    assert all(math.isfinite(baseline["averages"]["overall"][k]) for k in ("t_rel", "r_rel", "ate", "snippet_ate"))
     assert len((tmp_path / "baselines" / "constant_velocity" / "04.txt").read_text().splitlines()) == 6
     table = (tmp_path / "odometry_table.md").read_text()
     assert "| 03 | train |" in table and "**Overall avg**" in table and "const. vel. t_rel (%)" in table
@@ -415,6 +444,37 @@ def test_a_tampered_checkpoint_is_refused_without_running_it(tree, tmp_path):
     with pytest.raises(CheckpointError, match="refused"):
         evaluate_odometry(_eval_cfg(tree, tmp_path / "out", f"checkpoint={evil}"))
     assert not marker.exists()
+
+
+def test_a_sequence_shorter_than_a_snippet_has_no_snippet_ate(tree, tmp_path, caplog):
+    # 00 has 125 frames, 01 260: windows of 200 frames fit 01 only.
+    with caplog.at_level(logging.WARNING, logger="superdepth.evaluation.odometry"):
+        result = evaluate_odometry(
+            _eval_cfg(tree, tmp_path, f"predictions={tree / 'poses'}", "plots=false", "snippet_length=200")
+        )
+    assert "sequence 00: 125 frames, fewer than snippet_length=200; no snippet ATE" in caplog.text
+    assert result["sequences"]["00"]["snippet_ate"] is None and result["sequences"]["00"]["snippet_ate_stats"] is None
+    assert result["sequences"]["01"]["snippet_ate_stats"]["num_snippets"] == CURVED_FRAMES - 199
+    # The averages skip the sequence without one, as they skip a t_rel of None.
+    assert result["averages"]["overall"]["snippet_ate"] == result["sequences"]["01"]["snippet_ate"]
+
+
+def test_snippet_length_null_turns_the_snippet_ate_off(tree, tmp_path):
+    result = evaluate_odometry(
+        _eval_cfg(tree, tmp_path, f"predictions={tree / 'poses'}", "plots=false", "snippet_length=null")
+    )
+    assert result["protocol"]["snippet_length"] is None
+    assert all(entry["snippet_ate"] is None for entry in result["sequences"].values())
+    table = (tmp_path / "odometry_table.md").read_text()
+    assert "| 00 | train | 0.00 | 0.00 | 0.00 | – |" in table and "not computed (snippet_length=null)" in table
+
+
+@pytest.mark.parametrize("value", ["1", "true", "2.5", "five"])
+def test_a_bad_snippet_length_is_refused_with_the_key(tree, tmp_path, value):
+    cfg = _eval_cfg(tree, tmp_path / "out", f"predictions={tree / 'poses'}", f"snippet_length={value}")
+    with pytest.raises(ConfigError, match=r"snippet_length=.*an integer >= 2"):
+        evaluate_odometry(cfg)
+    assert not (tmp_path / "out").exists()
 
 
 def test_a_missing_predictions_file_is_named(tree, tmp_path):

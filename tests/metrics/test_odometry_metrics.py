@@ -14,6 +14,8 @@ from superdepth.metrics.odometry import (
     kitti_odometry_errors,
     relative_to_first,
     snippet_ate,
+    trajectory_snippet_ate,
+    trajectory_snippets,
     umeyama_alignment,
 )
 
@@ -259,6 +261,60 @@ def test_snippet_ate_hand_computed_and_scale_invariant():
     pred_snippets[..., 3] *= np.array([0.1, 0.5, 2.0, 3.0, 7.0])[:, None, None]  # a scale per snippet
     result = snippet_ate(gt_snippets, pred_snippets)
     assert result["mean"] == pytest.approx(0.0, abs=1e-12) and result["num_snippets"] == 5
+
+
+def test_a_stationary_predicted_snippet_scores_the_length_of_the_true_one():
+    # No scale is defined for a prediction that does not move, but every scale gives sqrt(sum ||gt||^2) / K.
+    gt = np.array([[[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 2.0]], [[0.0, 0.0, 0.0], [3.0, 0.0, 4.0], [0, 0, 0]]])
+    pred = np.zeros_like(gt)
+    pred[1] += 7.0  # a constant offset: still stationary once the first positions are matched
+    result = snippet_ate(gt, pred)
+    assert result["num_snippets"] == 2
+    assert result["mean"] == pytest.approx((math.sqrt(5.0) / 3 + 5.0 / 3) / 2, rel=1e-12)
+
+
+def test_the_windows_of_a_trajectory_are_its_consecutive_poses():
+    poses = _curvy_drive(9)
+    windows = trajectory_snippets(poses, 5)
+    assert windows.shape == (5, 5, 4, 4)
+    for i in range(5):
+        np.testing.assert_array_equal(windows[i], _to_homogeneous(poses)[i : i + 5])
+    with pytest.raises(ValueError, match="9 poses has no snippet of 10 frames"):
+        trajectory_snippets(poses, 10)
+    with pytest.raises(ValueError, match="integer >= 2, got 1"):
+        trajectory_snippets(poses, 1)
+
+
+def test_a_lateral_drift_scores_its_analytic_snippet_ate():
+    # Straight ahead at 1 m / frame; the prediction also slides a metres sideways per frame. Every window,
+    # relative to its first pose, is gt_k = (0, 0, k), pred_k = (a k, 0, k), k = 0..4: the fitted scale is
+    # 1 / (1 + a^2) and the error sqrt(sum_k k^2 a^2 / (1 + a^2)) / 5 = sqrt(30 a^2 / (1 + a^2)) / 5.
+    a, frames = 0.1, 40
+    gt = _straight_line(frames)
+    pred = gt.copy()
+    pred[:, 0, 3] = a * np.arange(frames)
+    result = trajectory_snippet_ate(gt, pred, 5)
+    expected = math.sqrt(30 * a**2 / (1 + a**2)) / 5
+    assert result == pytest.approx({"mean": expected, "std": 0.0, "num_snippets": 36, "snippet_length": 5})
+
+
+def test_the_snippet_ate_forgets_the_drift_accumulated_before_each_window():
+    # A prediction whose every step turns 0.02 rad more than the truth ends far off (large whole-trajectory
+    # ATE), but each window holds only four wrong steps and is scored from its own first pose: a few cm.
+    gt, frames = _curvy_drive(200), 200
+    pred = [np.eye(4)]
+    homogeneous = _to_homogeneous(gt)
+    for i in range(frames - 1):
+        step = np.linalg.inv(homogeneous[i]) @ homogeneous[i + 1]
+        step[:3, :3] = step[:3, :3] @ _rotation_y(0.02)
+        pred.append(pred[-1] @ step)
+    pred = np.stack(pred)
+    whole = trajectory_snippet_ate(gt, pred, 5)
+    assert absolute_trajectory_error(gt, pred)["rmse"] > 10.0
+    assert 0 < whole["mean"] < 0.05 and whole["num_snippets"] == frames - 4
+    # Moving the whole prediction rigidly changes no window.
+    moved = _to_homogeneous(_poses(_rotation_y(1.0), np.array([[5.0, -1.0, 30.0]])))[0] @ pred
+    assert trajectory_snippet_ate(gt, moved, 5) == pytest.approx(whole, rel=1e-9)
 
 
 def test_relative_to_first_starts_at_identity():

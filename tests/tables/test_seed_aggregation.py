@@ -154,7 +154,7 @@ def test_odometry_rows_over_seeds_are_means_with_spreads(monkeypatch):
     from superdepth.tables import odometry_table
 
     def evaluation(t_rel: float) -> dict:
-        scores = {"t_rel": t_rel, "r_rel": t_rel / 10, "ate": 2 * t_rel}
+        scores = {"t_rel": t_rel, "r_rel": t_rel / 10, "ate": 2 * t_rel, "snippet_ate": t_rel / 100}
         return {
             "sequences": {"13": {"role": "test", "length_m": 1000.0, **scores}},
             "averages": {
@@ -164,8 +164,11 @@ def test_odometry_rows_over_seeds_are_means_with_spreads(monkeypatch):
             },
             "baselines": {
                 "constant_velocity": {
-                    "sequences": {"13": {"t_rel": 50.0, "r_rel": 5.0, "ate": 9.0}},
-                    "averages": {k: {"t_rel": 50.0, "r_rel": 5.0, "ate": 9.0} for k in ("train", "test", "overall")},
+                    "sequences": {"13": {"t_rel": 50.0, "r_rel": 5.0, "ate": 9.0, "snippet_ate": 0.5}},
+                    "averages": {
+                        k: {"t_rel": 50.0, "r_rel": 5.0, "ate": 9.0, "snippet_ate": 0.5}
+                        for k in ("train", "test", "overall")
+                    },
                 }
             },
         }
@@ -184,6 +187,7 @@ def test_odometry_rows_over_seeds_are_means_with_spreads(monkeypatch):
     assert list(by_sequence) == ["13", "Test avg", "Overall avg"]  # no train sequence: no Train avg row
     assert by_sequence["13"]["t_rel"] == pytest.approx(11.0) and by_sequence["13"]["t_rel_std"] == pytest.approx(2**0.5)
     assert by_sequence["13"]["ate"] == pytest.approx(22.0) and by_sequence["13"]["cv_t_rel_std"] == 0.0  # same values
+    assert by_sequence["13"]["snippet_ate"] == pytest.approx(0.11) and by_sequence["13"]["cv_snippet_ate"] == 0.5
     assert by_sequence["13"]["seeds"] == [0, 1]
 
 

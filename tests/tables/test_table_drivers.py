@@ -356,8 +356,8 @@ def test_odometry_table_trains_both_stages_and_writes_table_2(tmp_path, monkeypa
     assert status == 0
     md = output.with_suffix(".md").read_text().splitlines()
     assert md[0] == (
-        "| Seq | Split | Length (m) | t_rel (%) | r_rel (°/100 m) | ATE (m) | Const. vel. t_rel (%) "
-        "| Const. vel. r_rel (°/100 m) | Const. vel. ATE (m) |"
+        "| Seq | Split | Length (m) | t_rel (%) | r_rel (°/100 m) | ATE (m) | Snippet ATE (m) | Const. vel. t_rel (%) "
+        "| Const. vel. r_rel (°/100 m) | Const. vel. ATE (m) | Const. vel. snippet ATE (m) |"
     )
     assert [line.split(" | ")[:2] for line in md[2:9]] == [
         ["| 10", "train"],
@@ -405,12 +405,16 @@ def test_odometry_table_trains_both_stages_and_writes_table_2(tmp_path, monkeypa
     assert baseline["motion"]["train_sequences"] == ["10", "11", "12"] and baseline["motion"]["steps"] == 87
     assert [r["cv_t_rel"] for r in record["rows"][:4]] == [baseline["sequences"][n]["t_rel"] for n in sorted(sequences)]
     assert record["rows"][5]["cv_ate"] == baseline["averages"]["test"]["ate"]
+    assert record["rows"][5]["cv_snippet_ate"] == baseline["averages"]["test"]["snippet_ate"]
+    assert [r["snippet_ate"] for r in record["rows"][:4]] == [sequences[n]["snippet_ate"] for n in sorted(sequences)]
+    assert evaluation["protocol"]["snippet_length"] == 5  # conf/tables/odometry.yaml's evaluation block
     notes = output.with_suffix(".md").read_text()
     assert (
         "stereo stage paper_sp on data=synthetic; pose stage paper_pose (128x64) on data=synthetic_eigen" in notes
         and "scored on data=synthetic_odometry: train sequences 10, 11, 12 (Train avg), test sequences 13" in notes
     )
     assert "no scale alignment" in notes and "Constant-velocity baseline (const. vel.)" in notes
+    assert "Snippet ATE (SfMLearner's, Zhou et al. CVPR 2017): every window of 5 consecutive frames" in notes
     assert r"CV t$_{rel}$" in output.with_suffix(".tex").read_text()
     trajectory = (Path(record["pose_run"]) / "eval_odometry" / "trajectories" / "13.txt").read_text().splitlines()
     assert len(trajectory) == 30 and all(len(line.split()) == 12 for line in trajectory)

@@ -17,6 +17,7 @@ from superdepth.config import CONF_DIR, quiet_known_warnings
 from superdepth.errors import ConfigError, report_user_errors
 from superdepth.evaluation import evaluate_depth, evaluate_odometry
 from superdepth.evaluation.common import LOG_FILE
+from superdepth.evaluation.odometry_scores import ODOMETRY_METRIC_KEYS
 from superdepth.output_folder import check_output_dir, log_file
 from superdepth.report import METRIC_KEYS
 
@@ -38,7 +39,7 @@ def _run_task(cfg: DictConfig) -> None:
         for key, average in result["averages"].items():
             if average["sequences"]:
                 values = " ".join(
-                    f"{k} {'-' if average[k] is None else format(average[k], '.4f')}" for k in ("t_rel", "r_rel", "ate")
+                    f"{k} {'-' if average[k] is None else format(average[k], '.4f')}" for k in ODOMETRY_METRIC_KEYS
                 )
                 print(f"{key}: {values}  (sequences {', '.join(average['sequences'])})")
         print(f"written: {Path(cfg.output_dir) / 'odometry_metrics.json'}")

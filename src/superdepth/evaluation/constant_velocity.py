@@ -131,6 +131,7 @@ def constant_velocity_baseline(
     lengths: Sequence[float],
     step: int,
     align: str,
+    snippet_length: int | None,
 ) -> tuple[dict[str, Any] | None, str | None, dict[str, np.ndarray]]:
     """Score the constant-velocity baseline on every evaluated sequence.
 
@@ -139,11 +140,13 @@ def constant_velocity_baseline(
         train_sequences: the data config's train sequences (the baseline's motion comes from them).
         ground_truth: sequence name -> ``(role, (N, 4, 4) GT poses relative to the first, scored)``, ``scored``
             whether the path is longer than the shortest segment (t_rel / r_rel).
-        lengths, step, align: the devkit segments and the ATE alignment, as for the model.
+        lengths, step, align, snippet_length: the devkit segments, the ATE alignment and the snippet ATE's
+            window, as for the model.
 
     Returns:
         ``(block, None, trajectories)`` with ``block = {motion, sequences, averages}`` (per sequence ``role``,
-        ``t_rel``, ``r_rel``, ``num_segments``, ``per_length``, ``ate``, ``ate_stats``) and the ``(N, 4, 4)``
+        ``t_rel``, ``r_rel``, ``num_segments``, ``per_length``, ``ate``, ``ate_stats``, ``snippet_ate``,
+        ``snippet_ate_stats``) and the ``(N, 4, 4)``
         trajectories by name; or ``(None, reason, {})`` when no train sequence has poses.
     """
     motion, reason = constant_velocity_motion(root, train_sequences)
@@ -152,7 +155,7 @@ def constant_velocity_baseline(
     matrix = np.asarray(motion["matrix"])
     trajectories = {name: constant_velocity_trajectory(matrix, len(gt)) for name, (_, gt, _) in ground_truth.items()}
     sequences = {
-        name: {"role": role, **trajectory_scores(gt, trajectories[name], lengths, step, align, scored)}
+        name: {"role": role, **trajectory_scores(gt, trajectories[name], lengths, step, align, scored, snippet_length)}
         for name, (role, gt, scored) in ground_truth.items()
     }
     return {"motion": motion, "sequences": sequences, "averages": averages(sequences)}, None, trajectories

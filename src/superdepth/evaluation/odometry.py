@@ -2,8 +2,9 @@
 
 The pose net runs over every frame of each sequence; its motions between consecutive frames are chained into a
 trajectory of the left colour camera, which is expressed in camera 0's frame (the frame of ``poses/XX.txt``)
-and scored against the ground truth with the KITTI devkit's t_rel / r_rel (Geiger et al., CVPR 2012) and the
-absolute trajectory error (:mod:`superdepth.evaluation.odometry_scores`). ``predictions=FOLDER`` scores another
+and scored against the ground truth with the KITTI devkit's t_rel / r_rel (Geiger et al., CVPR 2012), the
+absolute trajectory error and SfMLearner's snippet ATE (Zhou et al., CVPR 2017; every window of
+``snippet_length`` frames, :mod:`superdepth.evaluation.odometry_scores`). ``predictions=FOLDER`` scores another
 method's ``FOLDER/XX.txt`` (KITTI poses format, camera 0) instead of a checkpoint.
 
 Snippets are those the pose net was trained on (the checkpoint's ``data.context_offsets``, e.g. ``[-1, 1]``
@@ -41,6 +42,7 @@ from superdepth.evaluation.constant_velocity import CONSTANT_VELOCITY, constant_
 from superdepth.evaluation.odometry_report import odometry_table_markdown, plot_trajectory, write_kitti_poses
 from superdepth.evaluation.odometry_scores import (
     AVERAGE_ROWS,
+    ODOMETRY_METRIC_KEYS,
     averages,
     sequence_name,
     sequence_roles,
@@ -200,15 +202,30 @@ def _read_prediction_file(folder: Path, name: str, num_frames: int) -> np.ndarra
     return poses
 
 
+def _snippet_length(cfg: DictConfig) -> int | None:
+    """``snippet_length``: None (no snippet ATE) or the frames of each window, an integer >= 2."""
+    value = cfg.get("snippet_length")
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or value < 2:
+        raise ConfigError(
+            f"snippet_length={value!r}: the frames of each snippet of the snippet ATE, an integer >= 2 (5: "
+            "SfMLearner's protocol), or null for none"
+        )
+    return value
+
+
 def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
     """Score a pose-stage checkpoint (or a folder of KITTI poses files) per sequence; returns the json's content.
 
     ``cfg`` is the composed ``eval`` config (``task=odometry``): ``checkpoint`` or ``predictions``,
     ``sequences`` (``None``: the data config's train then test sequences), ``align``, ``segment_lengths``,
-    ``segment_step``, ``plots``, ``output_dir``, ``name``. Per sequence the dict holds ``role``, ``frames``,
-    ``length_m``, ``t_rel`` (%), ``r_rel`` (deg / 100 m), both ``None`` for a path no longer than the shortest
-    segment, ``num_segments``, ``per_length``, ``ate`` (RMSE, m) and ``ate_stats``; ``averages`` holds the
-    unweighted ``train`` / ``test`` / ``overall`` means over sequences. ``baselines.constant_velocity`` holds
+    ``segment_step``, ``snippet_length``, ``plots``, ``output_dir``, ``name``. Per sequence the dict holds
+    ``role``, ``frames``, ``length_m``, ``t_rel`` (%), ``r_rel`` (deg / 100 m), both ``None`` for a path no longer
+    than the shortest segment, ``num_segments``, ``per_length``, ``ate`` (RMSE, m), ``ate_stats``,
+    ``snippet_ate`` (m, ``None`` without ``snippet_length`` or for a sequence shorter than it) and
+    ``snippet_ate_stats``; ``averages`` holds the unweighted ``train`` / ``test`` / ``overall`` means over
+    sequences. ``baselines.constant_velocity`` holds
     the constant-velocity baseline scored the same way (:func:`constant_velocity_baseline`: ``motion``,
     ``sequences``, ``averages``), or ``None`` with the reason in ``baselines_skipped.constant_velocity``;
     ``data`` the evaluation data's root and train / test sequences.
@@ -219,6 +236,7 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
     # superdepth.metrics pulls in torchmetrics (~1.4 s): kept off the start-up of superdepth-eval
     from superdepth.metrics.odometry import relative_to_first
 
+    snippet_length = _snippet_length(cfg)  # before the checkpoint loads and the world renders
     module, run_cfg, _ = model_or_predictions(cfg, "predictions=FOLDER (of XX.txt poses)")
     if module is not None:
         _pose_stage_module(module, str(cfg.checkpoint))
@@ -268,17 +286,21 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
                 length,
                 min(lengths),
             )
+        if snippet_length is not None and len(gt) < snippet_length:
+            log.warning(
+                "sequence %s: %d frames, fewer than snippet_length=%d; no snippet ATE", name, len(gt), snippet_length
+            )
         sequences[name] = {
             "role": role,
             "frames": int(len(gt)),
             "length_m": length,
-            **trajectory_scores(gt, pred, lengths, step, align, scored),
+            **trajectory_scores(gt, pred, lengths, step, align, scored, snippet_length),
         }
         ground_truth[name], predicted[name] = (role, gt, scored), pred
         write_kitti_poses(output_dir / "trajectories" / f"{name}.txt", pred)
 
     baseline, skipped, baseline_poses = constant_velocity_baseline(
-        datamodule.root, train_sequences, ground_truth, lengths, step, align
+        datamodule.root, train_sequences, ground_truth, lengths, step, align, snippet_length
     )
     if baseline is None:
         log.warning("constant-velocity baseline skipped: %s", skipped)
@@ -302,7 +324,14 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
             "segment_lengths": lengths,
             "segment_step": step,
             "align": align,
-            "units": {"t_rel": "%", "r_rel": "deg / 100 m", "ate": "m (RMSE)", "length_m": "m"},
+            "snippet_length": snippet_length,
+            "units": {
+                "t_rel": "%",
+                "r_rel": "deg / 100 m",
+                "ate": "m (RMSE)",
+                "snippet_ate": "m (per window: sqrt(sum of squared errors) / frames, SfMLearner's)",
+                "length_m": "m",
+            },
             "frame": "camera 0 (poses/XX.txt), relative to the first frame",
         },
         "data": {
@@ -320,9 +349,9 @@ def evaluate_odometry(cfg: DictConfig) -> dict[str, Any]:
             average = baseline["averages"][key]
             if average["sequences"]:
                 log.info(
-                    "constant-velocity baseline, %s: t_rel %s r_rel %s ate %s",
+                    "constant-velocity baseline, %s: t_rel %s r_rel %s ate %s snippet_ate %s",
                     label,
-                    *(("-" if average[k] is None else f"{average[k]:.4f}") for k in ("t_rel", "r_rel", "ate")),
+                    *(("-" if average[k] is None else f"{average[k]:.4f}") for k in ODOMETRY_METRIC_KEYS),
                 )
     create_output_dir(output_dir)
     (output_dir / "odometry_metrics.json").write_text(json.dumps(result, indent=2) + "\n")

@@ -10,9 +10,15 @@ from typing import Any
 import numpy as np
 
 from superdepth.evaluation.constant_velocity import CONSTANT_VELOCITY
-from superdepth.evaluation.odometry_scores import AVERAGE_ROWS
+from superdepth.evaluation.odometry_scores import AVERAGE_ROWS, ODOMETRY_METRIC_KEYS
 
-__all__ = ["constant_velocity_note", "odometry_table_markdown", "plot_trajectory", "write_kitti_poses"]
+__all__ = [
+    "constant_velocity_note",
+    "odometry_table_markdown",
+    "plot_trajectory",
+    "snippet_note",
+    "write_kitti_poses",
+]
 
 
 def write_kitti_poses(path: str | Path, poses: np.ndarray) -> Path:
@@ -77,10 +83,10 @@ def odometry_table_markdown(result: Mapping[str, Any], name: str = "model") -> s
         return "–" if value is None else f"{value:.2f}"
 
     def cells(entry: Mapping[str, Any]) -> list[str]:
-        return [cell(entry["t_rel"]), cell(entry["r_rel"]), cell(entry["ate"])]
+        return [cell(entry[key]) for key in ODOMETRY_METRIC_KEYS]
 
     baseline = (result.get("baselines") or {}).get(CONSTANT_VELOCITY)
-    metrics = ("t_rel (%)", "r_rel (°/100 m)", "ATE (m)")
+    metrics = ("t_rel (%)", "r_rel (°/100 m)", "ATE (m)", "snippet ATE (m)")
     header = ["Seq", "split", *(f"{name} {m}" for m in metrics)]
     if baseline is not None:
         header += [f"const. vel. {m}" for m in metrics]
@@ -97,7 +103,19 @@ def odometry_table_markdown(result: Mapping[str, Any], name: str = "model") -> s
             if baseline is not None:
                 row += cells(baseline["averages"][key])
             lines.append("| " + " | ".join(row) + " |")
-    return "\n".join(lines) + "\n\n" + constant_velocity_note(result) + "\n"
+    return "\n".join(lines) + "\n\n" + snippet_note(result) + "\n\n" + constant_velocity_note(result) + "\n"
+
+
+def snippet_note(result: Mapping[str, Any]) -> str:
+    """One sentence on how the snippet ATE column of an evaluation result was computed."""
+    length = result["protocol"].get("snippet_length")
+    if length is None:
+        return "Snippet ATE: not computed (snippet_length=null)."
+    return (
+        f"Snippet ATE (SfMLearner's, Zhou et al. CVPR 2017): every window of {length} consecutive frames, "
+        f"re-expressed relative to its first frame, its own least-squares scale; sqrt(sum of squared position "
+        f"errors) / {length}, the mean over windows."
+    )
 
 
 def constant_velocity_note(result: Mapping[str, Any]) -> str:

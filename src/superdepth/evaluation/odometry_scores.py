@@ -2,7 +2,9 @@
 
 A sequence is named by two digits (``"09"``) and has a role: ``train``, ``test`` or ``other`` (neither list).
 t_rel / r_rel are the KITTI odometry devkit's segment errors (Geiger et al., CVPR 2012;
-:func:`superdepth.metrics.odometry.kitti_odometry_errors`), ATE the absolute trajectory error after alignment.
+:func:`superdepth.metrics.odometry.kitti_odometry_errors`), ATE the absolute trajectory error after alignment,
+snippet ATE SfMLearner's error of short windows, each with its own scale (Zhou et al., CVPR 2017;
+:func:`superdepth.metrics.odometry.trajectory_snippet_ate`).
 The averages are unweighted means over sequences: the paper's Train / Test / Avg rows.
 """
 
@@ -15,9 +17,19 @@ import numpy as np
 
 from superdepth.errors import ConfigError
 
-__all__ = ["AVERAGE_ROWS", "ROLES", "averages", "sequence_name", "sequence_roles", "trajectory_scores"]
+__all__ = [
+    "AVERAGE_ROWS",
+    "ODOMETRY_METRIC_KEYS",
+    "ROLES",
+    "averages",
+    "sequence_name",
+    "sequence_roles",
+    "trajectory_scores",
+]
 
 ROLES = ("train", "test", "other")
+# Per sequence and in every average, in table order.
+ODOMETRY_METRIC_KEYS = ("t_rel", "r_rel", "ate", "snippet_ate")
 AVERAGE_ROWS = (("train", "Train avg"), ("test", "Test avg"), ("overall", "Overall avg"))
 
 
@@ -59,9 +71,7 @@ def averages(sequences: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, 
     }
     return {
         key: {
-            "t_rel": _mean([sequences[s]["t_rel"] for s in names]),
-            "r_rel": _mean([sequences[s]["r_rel"] for s in names]),
-            "ate": _mean([sequences[s]["ate"] for s in names]),
+            **{metric: _mean([sequences[s][metric] for s in names]) for metric in ODOMETRY_METRIC_KEYS},
             "sequences": names,
         }
         for key, names in groups.items()
@@ -69,17 +79,27 @@ def averages(sequences: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, 
 
 
 def trajectory_scores(
-    gt: np.ndarray, pred: np.ndarray, lengths: Sequence[float], step: int, align: str, segments: bool
+    gt: np.ndarray,
+    pred: np.ndarray,
+    lengths: Sequence[float],
+    step: int,
+    align: str,
+    segments: bool,
+    snippet_length: int | None,
 ) -> dict[str, Any]:
-    """t_rel / r_rel (``None`` unless ``segments``), segment counts and ATE of one ``(N, 4, 4)`` prediction."""
+    """t_rel / r_rel (``None`` unless ``segments``), segment counts, ATE and snippet ATE (``None`` when
+    ``snippet_length`` is ``None`` or longer than the sequence) of one ``(N, 4, 4)`` prediction."""
     # superdepth.metrics pulls in torchmetrics (~1.4 s): kept off the start-up of superdepth-eval
-    from superdepth.metrics.odometry import absolute_trajectory_error, kitti_odometry_errors
+    from superdepth.metrics.odometry import absolute_trajectory_error, kitti_odometry_errors, trajectory_snippet_ate
 
     if segments:
         errors = kitti_odometry_errors(gt, pred, lengths=lengths, step=step)
     else:
         errors = {"t_rel": None, "r_rel": None, "num_segments": 0, "per_length": {}}
     ate = absolute_trajectory_error(gt, pred, alignment=align)
+    snippets = None
+    if snippet_length is not None and len(gt) >= snippet_length:
+        snippets = trajectory_snippet_ate(gt, pred, snippet_length)
     return {
         "t_rel": errors["t_rel"],
         "r_rel": errors["r_rel"],
@@ -87,4 +107,6 @@ def trajectory_scores(
         "per_length": {str(k): v for k, v in errors["per_length"].items()},
         "ate": ate["rmse"],
         "ate_stats": ate,
+        "snippet_ate": None if snippets is None else snippets["mean"],
+        "snippet_ate_stats": snippets,
     }

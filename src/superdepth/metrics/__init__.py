@@ -19,6 +19,8 @@ from superdepth.metrics.odometry import (
     kitti_odometry_errors,
     relative_to_first,
     snippet_ate,
+    trajectory_snippet_ate,
+    trajectory_snippets,
     umeyama_alignment,
 )
 
@@ -37,5 +39,7 @@ __all__ = [
     "kitti_odometry_errors",
     "relative_to_first",
     "snippet_ate",
+    "trajectory_snippet_ate",
+    "trajectory_snippets",
     "umeyama_alignment",
 ]

@@ -258,6 +258,9 @@ def snippet_ate(gt_snippets: ArrayLike, pred_snippets: ArrayLike) -> dict:
     s = <gt, pred> / <pred, pred>; error = sqrt(sum ||s * pred - gt||^2) / K. That last division is the
     reference code's (it is not an RMSE, which would divide by sqrt(K) inside); kept so numbers compare.
     Poses are first re-expressed relative to the snippet's first pose (as the reference's snippet files are).
+    A predicted snippet that does not move (all positions equal) has no defined scale, but every scale gives
+    the same error, sqrt(sum ||gt||^2) / K: that is its error (the reference code divides by zero there), so
+    a stationary stretch of a prediction cannot abort a whole evaluation.
 
     Args:
         gt_snippets: (S, K, 3) positions or (S, K, 3, 4) / (S, K, 4, 4) camera-to-world poses.
@@ -274,8 +277,55 @@ def snippet_ate(gt_snippets: ArrayLike, pred_snippets: ArrayLike) -> dict:
         raise ValueError(f"need at least one snippet of at least 2 frames, got shape {gt.shape}")
     pred = pred + (gt[:, :1] - pred[:, :1])
     pred_norm = (pred**2).sum(axis=(1, 2))
-    if (pred_norm == 0).any():
-        raise ValueError("a predicted snippet is all zeros after matching its first position: scale undefined")
-    scale = (gt * pred).sum(axis=(1, 2)) / pred_norm
+    # pred == 0 everywhere where pred_norm == 0, so any scale scores the same there; 0 avoids 0 / 0.
+    moving = pred_norm > 0
+    scale = np.zeros_like(pred_norm)
+    scale[moving] = (gt * pred).sum(axis=(1, 2))[moving] / pred_norm[moving]
     errors = np.sqrt(((scale[:, None, None] * pred - gt) ** 2).sum(axis=(1, 2))) / gt.shape[1]
     return {"mean": float(errors.mean()), "std": float(errors.std()), "num_snippets": int(errors.size)}
+
+
+def trajectory_snippets(poses: ArrayLike, snippet_length: int) -> np.ndarray:
+    """Every window of ``snippet_length`` consecutive poses of a trajectory, stride 1.
+
+    Args:
+        poses: (N, 3, 4) or (N, 4, 4) camera-to-world poses.
+        snippet_length: K >= 2 frames per window.
+
+    Returns:
+        (N - K + 1, K, 4, 4) float64; window ``i`` holds poses ``i .. i + K - 1``.
+    """
+    if int(snippet_length) != snippet_length or snippet_length < 2:
+        raise ValueError(f"snippet_length must be an integer >= 2, got {snippet_length}")
+    array = _as_homogeneous_poses(poses, "poses")
+    if array.shape[0] < snippet_length:
+        raise ValueError(f"a trajectory of {array.shape[0]} poses has no snippet of {snippet_length} frames")
+    windows = np.lib.stride_tricks.sliding_window_view(array, int(snippet_length), axis=0)
+    return np.ascontiguousarray(windows.transpose(0, 3, 1, 2))  # (S, 4, 4, K) -> (S, K, 4, 4)
+
+
+def trajectory_snippet_ate(gt_poses: ArrayLike, pred_poses: ArrayLike, snippet_length: int = 5) -> dict:
+    """:func:`snippet_ate` over every window of ``snippet_length`` frames of two whole trajectories.
+
+    SfMLearner (Zhou et al., CVPR 2017) scores one snippet per target frame of a test sequence, the frames
+    around it; a net that predicts only frame-to-frame motion is scored on its chained trajectory cut into the
+    same windows, as monodepth2 does (Godard et al., ICCV 2019). Each window is re-expressed relative to its
+    own first pose, so a drift accumulated before the window does not count.
+
+    Args:
+        gt_poses: (N, 3, 4) or (N, 4, 4) ground-truth camera-to-world poses, metres.
+        pred_poses: same shape, predicted.
+        snippet_length: K, frames per window (5 in the protocol).
+
+    Returns:
+        dict of `mean`, `std` (population, metres) over the ``N - K + 1`` windows, `num_snippets` and
+        `snippet_length`.
+    """
+    gt = trajectory_snippets(gt_poses, snippet_length)
+    pred = trajectory_snippets(pred_poses, snippet_length)
+    if gt.shape != pred.shape:
+        raise ValueError(
+            f"gt_poses has {gt.shape[0] + snippet_length - 1} poses but pred_poses has "
+            f"{pred.shape[0] + snippet_length - 1}"
+        )
+    return {**snippet_ate(gt, pred), "snippet_length": int(snippet_length)}

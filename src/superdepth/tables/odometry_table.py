@@ -9,7 +9,7 @@ defaults per evaluation data, ``--stereo-data`` / ``--pose-data`` override them)
    (the paper: ``kitti_eigen``, whose train split holds the drives of the train sequences; a raw-layout config);
 3. ``superdepth-eval task=odometry`` of the pose stage's best checkpoint on ``data``, the odometry-layout
    evaluation data whose ``train_sequences`` / ``test_sequences`` are Table 2's roles, at the pose run's
-   resolution: per sequence t_rel / r_rel (KITTI devkit) and ATE of the model and of the constant-velocity
+   resolution: per sequence t_rel / r_rel (KITTI devkit), ATE and snippet ATE of the model and of the constant-velocity
    baseline, train / test / overall averages, trajectories and top-down plots.
 
 Writes ``<output>.md`` / ``.tex`` (a row per sequence, then the averages), ``.json`` and
@@ -39,7 +39,8 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from superdepth.config import CONF_DIR
-from superdepth.evaluation.odometry_report import constant_velocity_note
+from superdepth.evaluation.odometry_report import constant_velocity_note, snippet_note
+from superdepth.evaluation.odometry_scores import ODOMETRY_METRIC_KEYS
 from superdepth.tables.driver import (
     group_overrides,
     merge_overrides,
@@ -81,11 +82,13 @@ ODOMETRY_COLUMNS = (
     Column("t_rel", "t_rel (%)", r"t$_{rel}$ (\%)", fmt="{:.2f}"),
     Column("r_rel", "r_rel (°/100 m)", r"r$_{rel}$ ($^\circ$/100m)", fmt="{:.2f}"),
     Column("ate", "ATE (m)", fmt="{:.2f}"),
+    Column("snippet_ate", "Snippet ATE (m)", fmt="{:.3f}"),
     Column("cv_t_rel", "Const. vel. t_rel (%)", r"CV t$_{rel}$ (\%)", fmt="{:.2f}"),
     Column("cv_r_rel", "Const. vel. r_rel (°/100 m)", r"CV r$_{rel}$ ($^\circ$/100m)", fmt="{:.2f}"),
     Column("cv_ate", "Const. vel. ATE (m)", "CV ATE (m)", fmt="{:.2f}"),
+    Column("cv_snippet_ate", "Const. vel. snippet ATE (m)", "CV snippet ATE (m)", fmt="{:.3f}"),
 )
-METRICS = ("t_rel", "r_rel", "ate")
+METRICS = ODOMETRY_METRIC_KEYS
 AVERAGE_LABELS = (("train", "Train avg"), ("test", "Test avg"), ("overall", "Overall avg"))
 # Keys that make the runtime only, never what a world holds (ensure_world ignores them).
 WORLD_RUNTIME_KEYS = ("progress", "workers")
@@ -322,8 +325,8 @@ def _odometry_runs_of_seed(
 
 def odometry_rows(evaluation: Mapping[str, Any]) -> list[dict[str, Any]]:
     """Table 2 rows: the train sequences, the test sequences, then the three averages; ``role`` marks each
-    sequence's split, ``cv_t_rel`` / ``cv_r_rel`` / ``cv_ate`` the constant-velocity baseline's (``None``
-    where it was skipped)."""
+    sequence's split, ``cv_t_rel`` / ``cv_r_rel`` / ``cv_ate`` / ``cv_snippet_ate`` the constant-velocity
+    baseline's (``None`` where it was skipped)."""
     sequences = evaluation["sequences"]
     baseline = (evaluation.get("baselines") or {}).get("constant_velocity")
 
@@ -373,6 +376,7 @@ def odometry_notes(result: Mapping[str, Any], cfg: DictConfig, command: str, wal
         f"t_rel / r_rel: KITTI devkit over segments of {', '.join(f'{v:g}' for v in segments['segment_lengths'])} m "
         f"that fit in each sequence, no scale alignment (the stereo stage makes the pose metric); ATE: RMSE of "
         f"positions, alignment {segments['align']}. A trajectory that stands still scores t_rel 100 %.",
+        snippet_note(evaluation),
         constant_velocity_note(evaluation) + " Const. vel. columns: this baseline, scored the same way.",
         f"Training: stereo {result['stereo']['global_step']} steps in {result['stereo']['wall_time_s'] / 60:.1f} min, "
         f"pose {pose['global_step']} steps in {pose['wall_time_s'] / 60:.1f} min. Made by `{command}` in "
