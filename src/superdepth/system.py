@@ -287,6 +287,7 @@ class SuperDepthModule(pl.LightningModule):
         # training-resolution K; the protocol resizes the disparity to the GT size, then converts.
         focal_train = batch["K"][:, 0, 0].float()
         baseline = batch["baseline"].float()
+        mirrored = batch["mirrored"].tolist() if "mirrored" in batch else [False] * disparity.shape[0]
         for i in range(disparity.shape[0]):
             gt_height, gt_width = (int(v) for v in batch["gt_size"][i])
             gt = batch["gt_depth"][i : i + 1, :, :gt_height, :gt_width]
@@ -296,6 +297,10 @@ class SuperDepthModule(pl.LightningModule):
                 focal_train[i] * gt_width / train_width,
                 baseline[i],
             )
+            if mirrored[i]:
+                # An `r` split line arrives mirrored (its stereo partner on its right, as training wants); the
+                # crop is a region of the camera's own image (Garg's is one column asymmetric): score it unmirrored.
+                depth, gt = depth.flip(-1), gt.flip(-1)
             metric.update(depth, gt)
 
     def validation_step(self, batch: Mapping[str, Any], batch_idx: int) -> None:

@@ -243,6 +243,10 @@ def evaluate_depth(cfg: DictConfig) -> dict[str, Any]:
                 for i, index in enumerate(batch["index"].tolist()):
                     height, width = (int(v) for v in batch["gt_size"][i])
                     gt = batch["gt_depth"][i : i + 1, :, :height, :width]
+                    if bool(batch["mirrored"][i]):
+                        # The loader mirrors an `r` line's sample; a prediction file holds maps of the images as
+                        # they are on disk, and the crop is a region of that image.
+                        gt = gt.flip(-1)
                     pred_map = predictions.item(index)
                     try:
                         pred = prediction_depth(pred_map, reading["kind"], reading["pred_depth_scale"], (height, width))
