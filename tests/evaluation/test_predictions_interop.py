@@ -22,6 +22,7 @@ from superdepth.config import CONF_DIR
 from superdepth.errors import ConfigError, DataError
 from superdepth.metrics.depth import DEPTH_ERROR_NAMES, DepthMetrics, garg_crop_mask
 
+from helpers.kitti_tree import write_raw_tree, write_split
 from helpers.runs import tiny_world_overrides
 
 WORLD = tiny_world_overrides(None)  # the world root is given per test
@@ -318,8 +319,31 @@ def test_wrong_number_of_maps_is_refused_through_the_cli_with_the_file_named(wor
     assert result.returncode == 2, result.stderr[-3000:]
     last = result.stderr.strip().splitlines()[-1]
     assert last.startswith("superdepth-eval: error: ") and str(path) in last
-    assert f"{len(gts) - 1} maps for the {len(gts)} test images" in last
+    assert f"{len(gts) - 1} maps for the {len(gts)} lines of the split ({len(gts)} test images)" in last
     assert not (tmp_path / "out" / "depth_metrics.json").exists()
+
+
+def test_a_split_with_dropped_lines_still_needs_one_map_per_line(tmp_path):
+    """Lines whose context falls outside the drive are not scored, but keep their map: no more, no fewer."""
+    from superdepth.data.kitti.raw import KittiRawDataset
+    from superdepth.evaluation.prediction_files import PredictionsFile, check_prediction_count
+
+    drive = "2011_09_26/2011_09_26_drive_0001_sync"
+    root = write_raw_tree(tmp_path / "raw", {drive: 3}, oxts=False)
+    # Frame 2 is the drive's last: its context frame 3 does not exist, so the line is dropped.
+    split = write_split(tmp_path / "test_files.txt", [f"{drive} 0 l", f"{drive} 2 l", f"{drive} 1 l"])
+    dataset = KittiRawDataset(root, split, height=16, width=48, context_offsets=[1])
+    assert len(dataset) == 2 and dataset.num_split_lines == 3
+    for count in (2, 3, 4):
+        path = tmp_path / f"pred{count}.npz"
+        np.savez(path, **{f"depth_{i:05d}": np.ones((16, 48), np.float32) for i in range(count)})
+        with PredictionsFile(path) as predictions:
+            if count == 3:
+                check_prediction_count(predictions, dataset)
+                continue
+            expected = rf"{count} maps for the 3 lines of the split, 1 of them dropped from scoring \(2 test images\)"
+            with pytest.raises(DataError, match=expected):
+                check_prediction_count(predictions, dataset)
 
 
 def test_disparity_without_a_scale_or_an_alignment_is_refused(world_root, gts, tmp_path):

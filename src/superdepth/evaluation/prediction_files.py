@@ -136,15 +136,14 @@ def prediction_depth(values: np.ndarray, kind: str, scale: float, gt_size: tuple
 
 
 def check_prediction_count(predictions: PredictionsFile, dataset: Any) -> None:
-    """One map per split line: as many as test images, or more where the dataset dropped lines whose
-    ``test_context_offsets`` frames fall outside their drive (maps are read by split position)."""
-    positions = [int(sample.index) for sample in getattr(dataset, "samples", [])] or list(range(len(dataset)))
-    if positions == list(range(len(positions))):
-        if predictions.count == len(positions):
-            return
-    elif predictions.count > max(positions):
+    """One map per split line (maps are read by split position): as many as the split has lines, which is
+    more than the test images where the dataset dropped lines whose ``test_context_offsets`` frames fall outside
+    their drive."""
+    lines = int(getattr(dataset, "num_split_lines", len(dataset)))
+    if predictions.count == lines:
         return
+    dropped = f", {lines - len(dataset)} of them dropped from scoring" if lines != len(dataset) else ""
     raise DataError(
-        f"{predictions.label}: {predictions.count} maps for the {len(positions)} test images of the split "
-        f"(split positions up to {max(positions)}); one map per split line, in split order"
+        f"{predictions.label}: {predictions.count} maps for the {lines} lines of the split{dropped} "
+        f"({len(dataset)} test images); one map per split line, in split order"
     )

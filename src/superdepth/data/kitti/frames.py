@@ -269,6 +269,8 @@ class StereoFrameDataset(Dataset):
         if not entries:
             raise ValueError("entries is empty: a dataset needs at least one split entry")
         check_inside_root(entries, layout.root, lambda entry: layout.folder_path(entry.folder))
+        # Lines, not samples: files in split order (GT, predictions) hold one map per line, dropped ones included.
+        self.num_split_lines = len(entries)
         self.samples, dropped = self._resolve_context(entries)
         if dropped:
             log.info(
