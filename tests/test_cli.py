@@ -80,6 +80,21 @@ def test_the_tables_command_lists_its_drivers_without_importing_torch():
     assert any("ablation" in line for line in lines) and any("odometry" in line for line in lines)
 
 
+def test_a_table_drivers_help_answers_without_importing_lightning_or_the_evaluation():
+    # A driver trains in subprocesses and evaluates at the end: its flags need neither Lightning nor the evaluation
+    # tasks (7 s of imports before, measured 2026-12-22).
+    code = (
+        "import contextlib, io, sys\n"
+        "from superdepth.cli.tables import main\n"
+        "for name in ('ablation', 'sweep', 'odometry'):\n"
+        "    with contextlib.redirect_stdout(io.StringIO()) as out, contextlib.suppress(SystemExit):\n"
+        "        main([name, '--help'])\n"
+        "    print(name, '--dry-run' in out.getvalue())\n"
+        "print('lightning' in sys.modules, 'superdepth.evaluation.depth' in sys.modules)"
+    )
+    assert _fresh_python(code)[-4:] == ["ablation True", "sweep True", "odometry True", "False False"]
+
+
 HYDRA_ENTRY_POINTS = {
     "superdepth-train": "train",
     "superdepth-eval": "eval",

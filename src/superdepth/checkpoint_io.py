@@ -23,6 +23,8 @@ from typing import Any
 import torch
 from lightning.fabric.plugins.io.torch_io import TorchCheckpointIO
 
+from superdepth.run_folder import LAST_NAME, PREVIOUS_NAME
+
 __all__ = [
     "AtomicCheckpointIO",
     "LAST_NAME",
@@ -35,8 +37,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-LAST_NAME = "last.ckpt"
-PREVIOUS_NAME = "last-previous.ckpt"
 PARTIAL_SUFFIX = ".partial"
 
 

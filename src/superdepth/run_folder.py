@@ -30,7 +30,9 @@ from pathlib import Path
 from superdepth.errors import RunFolderError
 
 __all__ = [
+    "LAST_NAME",
     "LOCK_NAME",
+    "PREVIOUS_NAME",
     "RUN_RESULTS",
     "check_fresh_run_folder",
     "hold_run_folder",
@@ -42,6 +44,10 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 LOCK_NAME = ".superdepth.lock"
+# The resumable checkpoints in <run dir>/checkpoints (superdepth.checkpoint_io writes them), named here so that
+# what only looks at a run folder (this module, the table drivers) needs no torch.
+LAST_NAME = "last.ckpt"
+PREVIOUS_NAME = "last-previous.ckpt"
 # What a run writes that a new run would replace or mix with (TensorBoard events of two runs interleave).
 # What a run writes (conf/logger/: tensorboard/, csv/, mlruns/ of the file-store MLflow, wandb/).
 RUN_RESULTS = ("metrics.json", "checkpoints", "tensorboard", "csv", "mlruns", "wandb")
@@ -118,7 +124,7 @@ def requeued_resume(run_dir: str | Path, ckpt_path: object) -> str | None:
     if ckpt_path not in (None, "", "null") or restarts == 0:
         return None
     ckpt_dir = Path(run_dir) / "checkpoints"
-    if not any((ckpt_dir / name).is_file() for name in ("last.ckpt", "last-previous.ckpt")):
+    if not any((ckpt_dir / name).is_file() for name in (LAST_NAME, PREVIOUS_NAME)):
         return None
     log.warning(
         "requeued SLURM job (SLURM_RESTART_COUNT=%d): resuming %s from its last checkpoint (ckpt_path=last)",

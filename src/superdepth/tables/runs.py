@@ -26,9 +26,8 @@ from typing import Any
 
 from hydra import compose, initialize_config_dir
 
-from superdepth.checkpoint_io import LAST_NAME, PREVIOUS_NAME
 from superdepth.config import CONF_DIR
-from superdepth.evaluation import evaluate_depth, evaluate_odometry
+from superdepth.run_folder import LAST_NAME, PREVIOUS_NAME
 
 __all__ = [
     "RUN_SPEC_FILE",
@@ -157,11 +156,17 @@ def _override_value(value: Any) -> str:
     return str(value)
 
 
-# Per evaluation task: the folder in the run dir, the result file, the evaluation.
-_EVALUATIONS = {
-    "depth": ("eval", "depth_metrics.json", evaluate_depth),
-    "odometry": ("eval_odometry", "odometry_metrics.json", evaluate_odometry),
-}
+# Per evaluation task: the folder in the run dir, the result file.
+_EVALUATIONS = {"depth": ("eval", "depth_metrics.json"), "odometry": ("eval_odometry", "odometry_metrics.json")}
+
+
+def _evaluation(task: str) -> Any:
+    """The evaluation function of ``task``."""
+    # The evaluation tasks import torch and Lightning (~5 s): kept off the drivers' start-up (--help, a dry run).
+    from superdepth.evaluation.depth import evaluate_depth
+    from superdepth.evaluation.odometry import evaluate_odometry  # same reason
+
+    return {"depth": evaluate_depth, "odometry": evaluate_odometry}[task]
 
 
 def evaluation_dir(run_dir: str | Path, task: str = "depth") -> Path:
@@ -209,7 +214,7 @@ def evaluate_run(
     recorded in the result file as ``overrides`` when there are any.
     """
     output_dir = evaluation_dir(run_dir, task)
-    _, result_name, function = _EVALUATIONS[task]
+    _, result_name = _EVALUATIONS[task]
     result_path = output_dir / result_name
     overrides = [str(o) for o in overrides]
     if result_path.is_file():
@@ -219,7 +224,7 @@ def evaluate_run(
             return previous
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=evaluation_overrides(run_dir, checkpoint, protocol, progress, task, overrides))
-    result = function(cfg)
+    result = _evaluation(task)(cfg)
     if overrides:
         result = {**result, "overrides": overrides}
         result_path.write_text(json.dumps(result, indent=2) + "\n")
