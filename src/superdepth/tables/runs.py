@@ -162,7 +162,7 @@ _EVALUATIONS = {"depth": ("eval", "depth_metrics.json"), "odometry": ("eval_odom
 
 def _evaluation(task: str) -> Any:
     """The evaluation function of ``task``."""
-    # The evaluation tasks import torch and Lightning (~5 s): kept off the drivers' start-up (--help, a dry run).
+    # The evaluation tasks import torch (~2 s): kept off the drivers' start-up (--help, a dry run).
     from superdepth.evaluation.depth import evaluate_depth
     from superdepth.evaluation.odometry import evaluate_odometry  # same reason
 
