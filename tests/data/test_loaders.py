@@ -50,6 +50,18 @@ def test_raw_sample_keys_shapes_and_context_poses(raw_root, tmp_path):
     assert torch.equal(sample["context"][1], dataset[1]["image"])
 
 
+def test_raw_poses_are_relative_to_the_drives_first_imu_position_in_float32(raw_root, tmp_path):
+    # Absolute Mercator coordinates are millions of metres (float32 steps of 0.5 m there); the world's origin is
+    # the first packet's IMU position, as pykitti's T_w_imu, so the batch's float32 `pose` keeps millimetres.
+    split = write_split(tmp_path / "s.txt", [f"{DRIVE_A} {frame} l" for frame in range(4)])
+    poses = [sample["pose"] for sample in KittiRawDataset(raw_root, split, height=H, width=W)]
+    assert all(pose.dtype == torch.float32 for pose in poses)
+    assert float(poses[0][:3, 3].norm()) < 3.0  # the camera's mounting offset from the IMU, not kilometres
+    for frame in range(1, 4):  # 1 m east per frame (the tree's OXTS), to float32 precision
+        step = (poses[frame][:3, 3] - poses[0][:3, 3]).double().numpy()
+        np.testing.assert_allclose(step, [float(frame), 0.0, 0.0], atol=1e-3)
+
+
 def test_oxts_pose_known_answers():
     scale = np.cos(np.deg2rad(49.0))
     north = (

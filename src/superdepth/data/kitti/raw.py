@@ -80,7 +80,7 @@ class RawLayout:
         # Plain dicts rather than functools caches, so that the layout pickles into spawned loader workers.
         self._calibrations: dict[str, RawCalibration] = {}
         self._imu_to_cameras: dict[tuple[str, int], np.ndarray] = {}
-        self._mercator_scales: dict[str, float] = {}
+        self._oxts_origins: dict[str, tuple[float, np.ndarray]] = {}  # folder -> (Mercator scale, origin)
 
     def folder_path(self, folder: str) -> Path:
         return self.root / folder
@@ -143,17 +143,26 @@ class RawLayout:
         offset[:3, 3] = np.linalg.solve(calib.P_rect[camera][:, :3], calib.P_rect[camera][:, 3])
         return offset @ R_rect @ calib.velo_to_cam @ imu_to_velo
 
-    def _mercator_scale(self, folder: str) -> float:
-        # The devkit scales by cos(latitude) of the drive's first packet; every pose of a drive shares it.
-        if folder not in self._mercator_scales:
+    def _oxts_origin(self, folder: str) -> tuple[float, np.ndarray]:
+        """The drive's Mercator scale and world origin, both from its first packet (as the devkit and pykitti)."""
+        if folder not in self._oxts_origins:
             data = self.root / folder / "oxts" / "data"
-            first = min(p for p in data.iterdir() if p.suffix == ".txt")
-            self._mercator_scales[folder] = float(np.cos(_read_oxts(first)[0] * np.pi / 180.0))
-        return self._mercator_scales[folder]
+            first = _read_oxts(min(p for p in data.iterdir() if p.suffix == ".txt"))
+            # cos(latitude) of the first packet scales every pose of the drive.
+            scale = float(np.cos(first[0] * np.pi / 180.0))
+            self._oxts_origins[folder] = scale, oxts_to_pose(first, scale)[:3, 3]
+        return self._oxts_origins[folder]
 
     def camera_to_world(self, folder: str, camera: int, frame: int) -> np.ndarray:
-        """``(4, 4)`` camera-``camera``-to-world pose at ``frame`` from the OXTS packet, metres."""
-        imu_to_world = oxts_to_pose(_read_oxts(self._oxts_path(folder, frame)), self._mercator_scale(folder))
+        """``(4, 4)`` camera-``camera``-to-world pose at ``frame`` from the OXTS packet, metres.
+
+        World: the Mercator frame (x east, y north, z up) with its origin at the drive's first IMU position, as
+        pykitti's ``T_w_imu``. Absolute Mercator coordinates are millions of metres, which float32 (the batch's
+        ``pose``) would round to 0.5 m.
+        """
+        scale, origin = self._oxts_origin(folder)
+        imu_to_world = oxts_to_pose(_read_oxts(self._oxts_path(folder, frame)), scale)
+        imu_to_world[:3, 3] -= origin
         return imu_to_world @ np.linalg.inv(self._imu_to_camera(folder.split("/")[0], camera))
 
     # Ground-truth depth.
