@@ -92,6 +92,26 @@ def test_bad_speed_options_are_refused_by_name(checkpoint, bad):
         superdepth.load(checkpoint, device="cpu", **bad)
 
 
+def test_the_network_sees_an_image_resized_as_in_training(model, photo, monkeypatch):
+    # Training decodes with PIL and shrinks with its antialiased bilinear filter; a plain bilinear interpolation
+    # of a 720 px image to the network's width samples 2 of every 5-6 pixels and keeps their noise (aliasing).
+    from superdepth.data.transforms import RESIZE_FILTER
+
+    _, rgb = photo
+    seen = []
+    predict = model.module.predict_disparity
+    monkeypatch.setattr(model.module, "predict_disparity", lambda images: seen.append(images) or predict(images))
+    model.disparity(rgb)
+    network_input = seen[0][0]
+    height, width = network_input.shape[-2:]
+    assert (height, width) != rgb.shape[:2]
+    trained = Image.fromarray(rgb).resize((width, height), resample=RESIZE_FILTER)
+    expected = torch.from_numpy(np.asarray(trained)).permute(2, 0, 1).float() / 255
+    difference = (network_input - expected).abs()
+    # PIL rounds to uint8 (at most 0.5 / 255) and computes its weights in fixed point.
+    assert float(difference.mean()) < 0.5 / 255 and float(difference.max()) < 3 / 255
+
+
 def test_depth_is_focal_times_baseline_over_disparity(model, photo):
     _, rgb = photo
     disparity = model.disparity(rgb)

@@ -7,7 +7,7 @@
     model = superdepth.load("runs/quick/<date_time>/checkpoints/last.ckpt")  # or a .safetensors weights file
     disparity = model.disparity("photo.jpg")   # (H, W) float32, a fraction of the image width
     depth = model.depth("photo.jpg")           # (H, W) float32 metres, from the training calibration
-    depth = model.depth(pil_image, K=K, baseline=0.12)  # your camera: K (3, 3) in pixels at the image's size
+    depth = model.depth(pil_image, K=K)  # another camera: K (3, 3) in pixels at the image's size
 
 ``image`` is a path, a PIL image, an (H, W, 3) uint8 array, or a float tensor (B, 3, H, W) or (3, H, W) in
 [0, 1]; any size and aspect ratio. Arrays, images and paths give (H, W) float32 NumPy maps; a tensor gives a
@@ -202,7 +202,9 @@ class DepthPredictor:
         autocast = torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16")
         with torch.no_grad(), autocast:
             if self.resize == "stretch":
-                network_input = torch.cat([_resize(image.float().cpu(), self.height, self.width) for image in images])
+                network_input = torch.cat(
+                    [_resize(image.float().cpu(), self.height, self.width, antialias=True) for image in images]
+                )
                 disparity = self.module.predict_disparity(network_input.to(self.device)).float().cpu()
                 outputs = [_resize(d[None], *image.shape[-2:]) for d, image in zip(disparity, images)]
             else:
@@ -240,10 +242,13 @@ def disparity_to_metric_depth(disparity: torch.Tensor, focal_px: float, baseline
     return (focal_px * baseline_m / width) / disparity.clamp_min(1e-6)
 
 
-def _resize(tensor: torch.Tensor, height: int, width: int) -> torch.Tensor:
+def _resize(tensor: torch.Tensor, height: int, width: int, antialias: bool = False) -> torch.Tensor:
+    """Bilinear resize of (B, C, H, W). ``antialias``: an image for the network, shrunk as training's loader
+    shrinks it (PIL's bilinear filter widens to the scale factor); a disparity map goes back to the image's size
+    plainly, as the evaluation protocol resizes it."""
     if tuple(tensor.shape[-2:]) == (height, width):
         return tensor
-    return F.interpolate(tensor, size=(height, width), mode="bilinear", align_corners=False)
+    return F.interpolate(tensor, size=(height, width), mode="bilinear", align_corners=False, antialias=antialias)
 
 
 def _as_batch(image: Any) -> tuple[torch.Tensor, bool]:
