@@ -135,6 +135,33 @@ def test_output_names_keep_the_paths_below_the_folder_or_glob_base(same_stems, t
         names(f"{same_stems}/side/frame.*")
 
 
+def test_outputs_that_would_overwrite_an_input_are_refused_before_anything_is_written(checkpoint, tmp_path):
+    # output_dir = the input folder, which holds x.png and a file named as x.png's colour map: the run would
+    # overwrite that input, and the next run would predict its own outputs.
+    folder = tmp_path / "shots"
+    folder.mkdir()
+    pixels = np.zeros((24, 48, 3), np.uint8)
+    for name in ("x.png", "x_disp.png"):
+        Image.fromarray(pixels).save(folder / name)
+    before = (folder / "x_disp.png").read_bytes()
+    line = _one_error_line(_cli(f"checkpoint={checkpoint}", f"input={folder}", f"output_dir={folder}", cwd=tmp_path))
+    assert f"{folder / 'x_disp.png'} is an input and also where the outputs of {folder / 'x.png'} go" in line
+    assert (folder / "x_disp.png").read_bytes() == before
+    assert sorted(p.name for p in folder.iterdir()) == ["x.png", "x_disp.png"]
+    # The same folder written elsewhere is fine; a video's frame folder holding an input is refused too.
+    from superdepth.errors import ConfigError
+    from superdepth.predict import collect_inputs, output_prefixes
+
+    assert len(output_prefixes(str(folder), collect_inputs(str(folder)), tmp_path / "out")) == 2
+    (folder / "drive.mp4").write_bytes(b"")
+    (folder / "drive").mkdir()
+    Image.fromarray(pixels).save(folder / "drive" / "drive_000000_disp.png")
+    with pytest.raises(ConfigError, match=r"drive_000000_disp\.png is an input inside .*drive, the folder the frames"):
+        output_prefixes(
+            f"{folder}/**/*.png", [folder / "drive.mp4", folder / "drive" / "drive_000000_disp.png"], folder
+        )
+
+
 def test_same_stem_side_by_side_is_refused_before_anything_is_written(checkpoint, same_stems, tmp_path):
     out = tmp_path / "out"
     line = _one_error_line(

@@ -157,7 +157,35 @@ def output_prefixes(spec: str, files: list[Path], output_dir: Path) -> dict[Path
             )
         first_with[key] = file
         prefixes[file] = output_dir / prefix
+    _refuse_outputs_over_inputs(spec, prefixes)
     return prefixes
+
+
+def _refuse_outputs_over_inputs(spec: str, prefixes: dict[Path, Path]) -> None:
+    """:class:`ConfigError` where an input is also an output of the run (``output_dir`` = the input folder with
+    ``x.png`` and ``x_disp.png`` beside it, or a rerun there): it would be overwritten before it is read, and
+    every later run would predict the previous run's colour maps again."""
+    inputs = {os.path.normcase(os.path.abspath(file)): file for file in prefixes}
+    for file, prefix in prefixes.items():
+        if file.suffix.lower() in VIDEO_SUFFIXES:
+            outputs = [Path(f"{prefix}_disp.mp4")]
+            frames = os.path.normcase(os.path.abspath(prefix))
+            inside = [f for key, f in inputs.items() if os.path.dirname(key) == frames]
+            if inside:
+                raise ConfigError(
+                    f"input={spec}: {inside[0]} is an input inside {prefix}, the folder the frames of {file} are "
+                    "written to; give an output_dir outside the input folders"
+                )
+        else:
+            outputs = [Path(f"{prefix}{suffix}") for suffix in ("_disp.png", "_depth.npy", ".ply")]
+        for output in outputs:
+            clash = inputs.get(os.path.normcase(os.path.abspath(output)))
+            if clash is not None:
+                raise ConfigError(
+                    f"input={spec}: {clash} is an input and also where the outputs of {file} go, so it would be "
+                    "overwritten (and a rerun would predict the outputs again); give an output_dir outside the input "
+                    "folders"
+                )
 
 
 def _is_count(value: Any) -> bool:
