@@ -184,3 +184,36 @@ def test_trusted_configs_and_user_trusted_classes_pass(monkeypatch):
         check_trusted_config({"m": {"_target_": "my_lab.nets.MyNet"}}, "f")
     monkeypatch.setenv(TRUSTED_TARGETS_ENV, "my_lab.nets.MyNet, my_lab.nets.Other")
     check_trusted_config({"m": {"_target_": "my_lab.nets.MyNet"}}, "f")
+
+
+# A stored config that is trusted but does not build (a checkpoint of another superdepth version): one line naming
+# the file, as every unusable checkpoint, instead of Hydra's instantiation traceback.
+def _drop_resolution(config: dict) -> None:
+    del config["resolution"]
+
+
+def _add_unknown_option(config: dict) -> None:
+    config["model"]["depth_net"]["future_option"] = 1
+
+
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        (_add_unknown_option, r"its stored model config does not build with this superdepth .*future_option"),
+        (_drop_resolution, r"its stored config has no model and resolution"),
+    ],
+    ids=["unknown-option", "no-resolution"],
+)
+def test_a_stored_config_that_does_not_build_is_refused_naming_the_file(real_checkpoint, tmp_path, change, expected):
+    import torch
+
+    from superdepth.checkpoint import load_module
+
+    checkpoint = torch.load(real_checkpoint, map_location="cpu", weights_only=True)
+    change(checkpoint["superdepth"]["config"])
+    path = tmp_path / "other_version.ckpt"
+    torch.save(checkpoint, path)
+    with pytest.raises(CheckpointError, match=expected) as refused:
+        load_module(path)
+    message = str(refused.value)
+    assert message.startswith(f"checkpoint {path}: ") and "\n" not in message

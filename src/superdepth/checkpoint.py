@@ -94,8 +94,11 @@ def saved_config(checkpoint: dict[str, Any], path: str | Path = "<checkpoint>") 
         raise CheckpointError(
             f"checkpoint {path}: no '{CONFIG_KEY}' entry with the run config; it was not written by superdepth.train"
         )
-    check_trusted_config(entry["config"], f"checkpoint {path}", error=CheckpointError)
-    return OmegaConf.create(entry["config"])
+    config = entry["config"]
+    if not isinstance(config.get("model"), dict) or not isinstance(config.get("resolution"), dict):
+        raise CheckpointError(f"checkpoint {path}: its stored config has no model and resolution")
+    check_trusted_config(config, f"checkpoint {path}", error=CheckpointError)
+    return OmegaConf.create(config)
 
 
 def resolve_device(name: str | None) -> torch.device:
@@ -120,7 +123,15 @@ def load_module(path: str | Path, map_location: str | torch.device = "cpu") -> t
 def build_module(cfg: DictConfig, state_dict: dict[str, torch.Tensor], source: str) -> Any:
     """The ``SuperDepthModule`` that the checked config ``cfg`` builds, with ``state_dict`` loaded: every name
     and shape must match (``CheckpointError`` naming ``source`` otherwise)."""
-    module = hydra.utils.instantiate(cfg.model)
+    try:
+        module = hydra.utils.instantiate(cfg.model)
+    except Exception as error:  # any failure of a checked config to build is the file's
+        # Hydra's message spans lines (the target, the cause, the key): one line, as every refusal of a file.
+        detail = "; ".join(line.strip() for line in str(error).splitlines() if line.strip())
+        raise CheckpointError(
+            f"{source}: its stored model config does not build with this superdepth (a checkpoint of another "
+            f"version?): {detail}"
+        ) from error
     own = module.state_dict()
     mismatched = [k for k, v in state_dict.items() if k in own and tuple(own[k].shape) != tuple(v.shape)]
     if mismatched:
