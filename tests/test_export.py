@@ -57,6 +57,28 @@ def test_exports_match_pytorch_for_both_variants_and_formats(checkpoint, tmp_pat
     assert not torch.allclose(plain, fused)
 
 
+@pytest.mark.parametrize("flip_augmentation", [False, True])
+def test_export_names_the_variant_that_predicts_what_superdepth_predict_does(checkpoint, tmp_path, flip_augmentation):
+    # A model trained with the flip-augmentation layer blends in every forward pass: its plain graph is not what
+    # predict / eval / superdepth.load compute. The layer holds no weights, so one checkpoint serves both models.
+    from superdepth.export import export
+
+    stored = torch.load(checkpoint, map_location="cpu", weights_only=True)
+    stored["superdepth"]["config"]["model"]["flip_augmentation"] = flip_augmentation
+    path = tmp_path / "model.ckpt"
+    torch.save(stored, path)
+    report = export(export_cfg(path, tmp_path / "out", "formats=[torchscript]"))
+    assert report["matches_prediction"] == ("flip" if flip_augmentation else "plain")
+    module, _ = load_module(path)
+    images = torch.rand(2, 3, 64, 128)
+    with torch.no_grad():
+        predicted = module.predict_disparity(images)
+    graphs = {v: torch.jit.load(str(tmp_path / "out" / f"superdepth_{v}.pt"))(images) for v in ("plain", "flip")}
+    torch.testing.assert_close(graphs[report["matches_prediction"]], predicted, atol=1e-5, rtol=1e-4)
+    other = "plain" if report["matches_prediction"] == "flip" else "flip"
+    assert not torch.allclose(graphs[other], predicted, atol=1e-5, rtol=1e-4)
+
+
 def test_export_refuses_a_tampered_checkpoint_without_running_it(tmp_path):
     from superdepth.export import export
 

@@ -11,6 +11,9 @@ Every file is checked before it is reported: the ONNX model under onnxruntime, t
 reloaded from disk, each on random images against the PyTorch model, to ``atol`` + ``rtol`` (default 1e-4 and
 1e-3). The measured errors go to ``<output_dir>/export.json``; a file outside tolerance is an error.
 The checkpoint is loaded as data only (``weights_only=True``): a checkpoint that would run code is refused.
+``export.json``'s ``matches_prediction`` names the variant that computes what ``superdepth-predict`` and
+``superdepth-eval`` do: ``flip`` for a model trained with the flip-augmentation layer (it blends in every pass),
+``plain`` otherwise (whose ``post_process=true`` is the ``flip`` graph).
 
 ``formats=[weights]`` writes ``<output_dir>/superdepth.safetensors``: the whole model's tensors (depth net, pose
 net, training calibration) and the config that rebuilds it, pickle-free and without the optimiser state
@@ -109,8 +112,17 @@ def export(cfg: DictConfig) -> dict[str, Any]:
     generator = torch.Generator().manual_seed(0)
     example = torch.rand(1, 3, height, width, generator=generator)
     probes = torch.rand(int(cfg.check_batches), 3, height, width, generator=generator)
+    # What superdepth-predict / -eval / superdepth.load compute (post_process off): a model trained with the
+    # flip-augmentation layer blends in every forward pass, so only the flip graph reproduces it.
+    matches_prediction = "flip" if module.depth_net.enabled else "plain"
+    log.info(
+        "superdepth_%s.* computes what superdepth-predict and superdepth-eval compute for this model%s",
+        matches_prediction,
+        " (trained with flip augmentation)" if module.depth_net.enabled else " (post_process=true: superdepth_flip)",
+    )
     report: dict[str, Any] = {
         "checkpoint": str(cfg.checkpoint),
+        "matches_prediction": matches_prediction,
         "height": height,
         "width": width,
         "atol": float(cfg.atol),
