@@ -30,7 +30,8 @@ baseline_m: null
 # Your camera's calib.yaml (docs/stereo_cameras.md: fx fy cx cy or K, baseline; scaled to the input where it
 # states width / height) instead of focal_px, baseline_m and principal_point.
 calib: null
-# The point cloud's principal point [cx, cy] (pixels at the input size); null: the training camera's, scaled.
+# The point cloud's principal point [cx, cy] (pixels at the input size); null: the training camera's, scaled
+# (with focal_px given: the image centre, since another camera's is not the training one's).
 principal_point: null
 # Also write <name>.ply, the coloured point cloud of the depth (needs a focal length and baseline).
 point_cloud: false

@@ -155,6 +155,17 @@ def test_native_resize_runs_at_the_image_size(checkpoint, photo):
         superdepth.load(checkpoint, resize="crop")
 
 
+@pytest.mark.parametrize("scale", [0.5, 2.0, 4.0])
+def test_the_training_intrinsics_scale_as_the_loaders_scale_them(model, scale):
+    # Pixel centres (align_corners=False): cx' = (cx + 0.5) s - 0.5, as every loader and the warps take K.
+    from superdepth.geometry.camera import scale_intrinsics
+
+    trained = torch.from_numpy(model.intrinsics(model.width, model.height))
+    expected = scale_intrinsics(trained[None], scale, scale)[0].numpy()
+    got = model.intrinsics(int(model.width * scale), int(model.height * scale))
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-9)
+
+
 def test_bad_images_are_refused_with_what_was_expected(model):
     with pytest.raises(ConfigError, match=r"\(H, W, 3\) uint8"):
         model.depth(np.zeros((10, 10), dtype=np.uint8))

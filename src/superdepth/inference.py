@@ -183,8 +183,11 @@ class DepthPredictor:
         trained before they were recorded."""
         if self._intrinsics is None:
             return None
-        fx, fy, cx, cy = self._intrinsics
-        return np.array([[fx * width, 0.0, cx * width], [0.0, fy * height, cy * height], [0.0, 0.0, 1.0]])
+        fx, fy, cx, cy = self._intrinsics  # fractions of the training size, self.width x self.height
+        # Pixel centres at integers (align_corners=False), as the loaders scale K: cx' = (cx + 0.5) s - 0.5.
+        sx, sy = width / self.width, height / self.height
+        cx_px, cy_px = (cx * self.width + 0.5) * sx - 0.5, (cy * self.height + 0.5) * sy - 0.5
+        return np.array([[fx * width, 0.0, cx_px], [0.0, fy * height, cy_px], [0.0, 0.0, 1.0]])
 
     def disparity_batch(self, images: torch.Tensor) -> torch.Tensor:
         """Disparity (B, 1, H, W) float32 on the CPU, a fraction of width, of images (B, 3, H, W) in [0, 1]."""
