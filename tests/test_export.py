@@ -96,6 +96,45 @@ def test_export_refuses_a_size_that_is_not_a_multiple_of_32(checkpoint, tmp_path
         export(export_cfg(checkpoint, tmp_path, "width=100", "height=64"))
 
 
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("check_batches=0", r"check_batches=0: an integer >= 1"),
+        ("opset=5", r"opset=5: an integer from 7 to 20"),
+        ("atol=-1", r"atol=-1: a finite number >= 0"),
+        ("half_rtol=nan", r"half_rtol=nan: a finite number >= 0"),
+        ("variants=[]", r"variants=\[\]: at least one of \['plain', 'flip'\]"),
+    ],
+)
+def test_bad_settings_are_refused_by_key_before_anything_is_written(checkpoint, tmp_path, override, message):
+    from superdepth.errors import ConfigError
+    from superdepth.export import export
+
+    with pytest.raises(ConfigError, match=message):
+        export(export_cfg(checkpoint, tmp_path / "out", override))
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_single_variant_or_format_may_be_given_without_brackets(checkpoint, tmp_path):
+    from superdepth.export import export
+
+    report = export(export_cfg(checkpoint, tmp_path, "variants=plain", "formats=torchscript"))
+    assert [Path(p).name for p in report["files"]] == ["superdepth_plain.pt"]
+
+
+def test_a_file_that_fails_its_check_is_removed(checkpoint, tmp_path, monkeypatch):
+    import superdepth.export
+    from superdepth.export import export
+
+    def differs(name, got, want, atol, rtol):
+        raise RuntimeError(f"{name}: exported output differs from PyTorch (stand-in)")
+
+    monkeypatch.setattr(superdepth.export, "check_exported_output", differs)
+    with pytest.raises(RuntimeError, match=r"superdepth_flip\.pt: exported output differs"):
+        export(export_cfg(checkpoint, tmp_path, "variants=[flip]", "formats=[torchscript]"))
+    assert not (tmp_path / "superdepth_flip.pt").exists() and not (tmp_path / "export.json").exists()
+
+
 def test_unknown_variant_is_named(checkpoint, tmp_path):
     from superdepth.export import export
 

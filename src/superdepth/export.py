@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import runpy
 import warnings
 from pathlib import Path
@@ -94,12 +95,45 @@ def check_exported_output(
     return errors
 
 
+def _keep_if_close(path: Path, got: torch.Tensor, want: torch.Tensor, atol: float, rtol: float) -> dict[str, float]:
+    """:func:`check_exported_output` of the file at ``path``, which is removed when it fails: no file is left
+    beside the checked ones that was not checked."""
+    try:
+        return check_exported_output(str(path), got, want, atol, rtol)
+    except RuntimeError:
+        path.unlink(missing_ok=True)
+        raise
+
+
+def _checked_settings(cfg: DictConfig) -> DictConfig:
+    """``cfg`` with ``variants`` / ``formats`` as lists (a single name given without brackets is a list of one),
+    every setting refused by key (:class:`ConfigError`) before anything is loaded or written."""
+    cfg = cfg.copy()
+    for key, allowed in (("variants", VARIANTS), ("formats", FORMATS)):
+        value = cfg[key]
+        names = [value] if isinstance(value, str) else list(value)
+        if not names:
+            raise ConfigError(f"{key}=[]: at least one of {list(allowed)}")
+        unknown = [v for v in names if v not in allowed]
+        if unknown:
+            raise ConfigError(f"{key}={names}: unknown {unknown}; choose from {list(allowed)}")
+        cfg[key] = names
+    batches = cfg.check_batches
+    if isinstance(batches, bool) or not isinstance(batches, int) or batches < 1:
+        raise ConfigError(f"check_batches={batches}: an integer >= 1 (random images each file is checked on)")
+    # The range of torch's TorchScript-based ONNX exporter (torch.onnx's ONNX_MIN_OPSET and its own maximum).
+    if isinstance(cfg.opset, bool) or not isinstance(cfg.opset, int) or not 7 <= cfg.opset <= 20:
+        raise ConfigError(f"opset={cfg.opset}: an integer from 7 to 20 (the legacy ONNX exporter's opsets)")
+    for key in ("atol", "rtol", "half_atol", "half_rtol"):
+        value = cfg[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise ConfigError(f"{key}={value}: a finite number >= 0 (the check's tolerance)")
+    return cfg
+
+
 def export(cfg: DictConfig) -> dict[str, Any]:
     """Export every configured variant and format; returns what is written to ``export.json``."""
-    for key, allowed in (("variants", VARIANTS), ("formats", FORMATS)):
-        unknown = [v for v in cfg[key] if v not in allowed]
-        if unknown:
-            raise ConfigError(f"{key}={list(cfg[key])}: unknown {unknown}; choose from {list(allowed)}")
+    cfg = _checked_settings(cfg)
     if "onnx" in cfg.formats:  # before anything is loaded or written
         require("onnx", "export", "formats=[onnx]")
         require("onnxruntime", "export", "formats=[onnx]")
@@ -152,7 +186,7 @@ def _export_weights(
         expected, got = module.predict_disparity(probes), reloaded.predict_disparity(probes)
     atol, rtol = (float(cfg.half_atol), float(cfg.half_rtol)) if half else (report["atol"], report["rtol"])
     report["files"][str(path)] = {
-        **check_exported_output(str(path), got, expected, atol, rtol),
+        **_keep_if_close(path, got, expected, atol, rtol),
         "bytes": path.stat().st_size,
     }
     log.info("wrote %s (%.1f MB%s)", path, path.stat().st_size / 1e6, ", float16" if half else "")
@@ -183,7 +217,7 @@ def _export_variants(
             )
             session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
             got = torch.from_numpy(session.run(None, {"image": probes.numpy()})[0])
-            report["files"][str(path)] = check_exported_output(str(path), got, expected, atol, rtol)
+            report["files"][str(path)] = _keep_if_close(path, got, expected, atol, rtol)
         if "torchscript" in cfg.formats:
             path = output_dir / f"superdepth_{variant}.pt"
             with torch.no_grad():
@@ -191,7 +225,7 @@ def _export_variants(
             traced.save(str(path))
             with torch.no_grad():
                 got = torch.jit.load(str(path), map_location="cpu")(probes)
-            report["files"][str(path)] = check_exported_output(str(path), got, expected, atol, rtol)
+            report["files"][str(path)] = _keep_if_close(path, got, expected, atol, rtol)
         log.info("exported %s variant", variant)
 
 
