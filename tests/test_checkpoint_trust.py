@@ -217,3 +217,19 @@ def test_a_stored_config_that_does_not_build_is_refused_naming_the_file(real_che
         load_module(path)
     message = str(refused.value)
     assert message.startswith(f"checkpoint {path}: ") and "\n" not in message
+
+
+def test_a_model_node_may_name_only_what_a_model_is_built_from(real_checkpoint, tmp_path):
+    # The Trainer is on the allowlist (every run config names one), but loading builds the model node only: a
+    # Trainer hidden in it would be constructed at load (it prints, picks devices, may create folders).
+    import torch
+
+    from superdepth.checkpoint import load_module
+
+    checkpoint = torch.load(real_checkpoint, map_location="cpu", weights_only=True)
+    checkpoint["superdepth"]["config"]["model"]["depth_net"]["extra"] = {"_target_": "lightning.pytorch.Trainer"}
+    path = tmp_path / "trainer_in_model.ckpt"
+    torch.save(checkpoint, path)
+    expected = r"model\.depth_net\.extra\._target_ = 'lightning.pytorch.Trainer' is not a class superdepth builds into"
+    with pytest.raises(CheckpointError, match=expected):
+        load_module(path)

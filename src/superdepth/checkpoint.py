@@ -22,7 +22,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from superdepth.errors import SuperDepthError
-from superdepth.trusted_targets import check_trusted_config
+from superdepth.trusted_targets import MODEL_TARGETS, check_trusted_config
 
 __all__ = [
     "CONFIG_KEY",
@@ -123,6 +123,8 @@ def load_module(path: str | Path, map_location: str | torch.device = "cpu") -> t
 def build_module(cfg: DictConfig, state_dict: dict[str, torch.Tensor], source: str) -> Any:
     """The ``SuperDepthModule`` that the checked config ``cfg`` builds, with ``state_dict`` loaded: every name
     and shape must match (``CheckpointError`` naming ``source`` otherwise)."""
+    # Only the model node is built: it may name only what a model holds (no Trainer, logger or data module).
+    check_trusted_config(cfg.model, source, error=CheckpointError, base=MODEL_TARGETS, prefix="model")
     try:
         module = hydra.utils.instantiate(cfg.model)
     except Exception as error:  # any failure of a checked config to build is the file's

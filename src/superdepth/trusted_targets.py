@@ -28,7 +28,14 @@ from omegaconf import Container, OmegaConf
 
 from superdepth.errors import SuperDepthError
 
-__all__ = ["TRUSTED_TARGETS", "TRUSTED_TARGETS_ENV", "UntrustedConfigError", "check_trusted_config", "trusted_targets"]
+__all__ = [
+    "MODEL_TARGETS",
+    "TRUSTED_TARGETS",
+    "TRUSTED_TARGETS_ENV",
+    "UntrustedConfigError",
+    "check_trusted_config",
+    "trusted_targets",
+]
 
 TRUSTED_TARGETS_ENV = "SUPERDEPTH_TRUSTED_TARGETS"
 
@@ -74,6 +81,24 @@ TRUSTED_TARGETS = frozenset(
     }
 )
 
+# What a run config names but no model holds: loading a model builds only its `model` node, against the
+# allowlist without these, so a stored config cannot have a Trainer, a logger or a data module built at load.
+_RUN_ONLY_TARGETS = frozenset(
+    {
+        "superdepth.data.datamodule.KittiDataModule",
+        "lightning.pytorch.Trainer",
+        "lightning.pytorch.loggers.TensorBoardLogger",
+        "lightning.pytorch.loggers.CSVLogger",
+        "lightning.pytorch.loggers.WandbLogger",
+        "lightning.pytorch.loggers.MLFlowLogger",
+        "lightning.pytorch.callbacks.ModelCheckpoint",
+        "lightning.pytorch.callbacks.LearningRateMonitor",
+        "lightning.pytorch.callbacks.EarlyStopping",
+        "superdepth.callbacks.StepProgressBar",
+    }
+)
+MODEL_TARGETS = TRUSTED_TARGETS - _RUN_ONLY_TARGETS
+
 _HYDRA_FLAGS = ("_partial_", "_recursive_", "_convert_")
 
 
@@ -81,10 +106,11 @@ class UntrustedConfigError(SuperDepthError, ValueError):
     """A config read from a file names a class superdepth does not build, or holds an interpolation."""
 
 
-def trusted_targets() -> frozenset[str]:
-    """``TRUSTED_TARGETS`` plus the dotted names in ``$SUPERDEPTH_TRUSTED_TARGETS``."""
+def trusted_targets(base: frozenset[str] = TRUSTED_TARGETS) -> frozenset[str]:
+    """``base`` (``TRUSTED_TARGETS``, or ``MODEL_TARGETS`` for a model) plus the dotted names in
+    ``$SUPERDEPTH_TRUSTED_TARGETS``."""
     extra = {name.strip() for name in os.environ.get(TRUSTED_TARGETS_ENV, "").split(",") if name.strip()}
-    return TRUSTED_TARGETS | extra
+    return base | extra
 
 
 def _key_path(parent: str, key: Any) -> str:
@@ -93,16 +119,28 @@ def _key_path(parent: str, key: Any) -> str:
     return f"{parent}.{key}" if parent else str(key)
 
 
-def check_trusted_config(config: Any, source: str, error: type[Exception] = UntrustedConfigError) -> None:
+def check_trusted_config(
+    config: Any,
+    source: str,
+    error: type[Exception] = UntrustedConfigError,
+    base: frozenset[str] = TRUSTED_TARGETS,
+    prefix: str = "",
+) -> None:
     """Raise ``error`` naming ``source`` and the key path unless every ``_target_`` in ``config`` is trusted.
 
     ``config``: the plain containers (dicts, lists, scalars) as read from the file, before
     ``OmegaConf.create`` (a DictConfig is converted without resolving). ``source``: how the message names the
-    file, e.g. ``"checkpoint runs/x/last.ckpt"``.
+    file, e.g. ``"checkpoint runs/x/last.ckpt"``. ``base``: the allowlist (``MODEL_TARGETS`` for the ``model``
+    node a loader builds); ``prefix``: the key path of ``config`` in its file, for the message.
     """
     if isinstance(config, Container):
         config = OmegaConf.to_container(config, resolve=False)
-    allowed = trusted_targets()
+    allowed = trusted_targets(base)
+    into = (
+        " into a model (Trainer, loggers, callbacks, data modules are not parts of one)"
+        if base == MODEL_TARGETS
+        else ""
+    )
     hint = (
         f"superdepth only builds its own classes and the torch optimisers / schedulers it lists "
         f"(superdepth.trusted_targets); trust a class of your own with {TRUSTED_TARGETS_ENV}=module.Class"
@@ -121,7 +159,7 @@ def check_trusted_config(config: Any, source: str, error: type[Exception] = Untr
                     if not isinstance(value, str):
                         refuse(child, f"is a {type(value).__name__}, not the dotted name of a class")
                     if value not in allowed:
-                        refuse(child, f"= {value!r} is not a class superdepth builds")
+                        refuse(child, f"= {value!r} is not a class superdepth builds{into}")
                 elif key in _HYDRA_FLAGS and not isinstance(value, (bool, str)):
                     refuse(child, f"is a {type(value).__name__}, not a flag")
                 walk(value, child)
@@ -131,4 +169,4 @@ def check_trusted_config(config: Any, source: str, error: type[Exception] = Untr
         elif isinstance(node, str) and "${" in node:
             refuse(path or "<root>", f"= {node!r} is an interpolation (stored configs are saved resolved)")
 
-    walk(config, "")
+    walk(config, prefix)
