@@ -139,6 +139,33 @@ def test_poses_must_match_the_sequence_and_be_finite(tmp_path):
         read_poses(poses_file)
 
 
+# 5b. Numbers in split files are ASCII digits: str.isdigit also takes '²' (which int() refuses: a bare ValueError)
+# and '٣' (which int() reads as 3: a frame the line does not name in any digits its author typed).
+@pytest.mark.parametrize(
+    "frame", ["\u00b2", "\u0663", "\uff11"], ids=["superscript-two", "arabic-three", "fullwidth-one"]
+)
+def test_a_frame_written_in_other_digits_is_refused_with_the_line(tmp_path, frame):
+    split = write_split(tmp_path / "s.txt", [f"{DRIVE} 0 l", f"{DRIVE} {frame} l"])
+    with pytest.raises(DataError, match=r"s\.txt:2: frame index must be a non-negative integer"):
+        read_split_file(split)
+    odometry = write_split(tmp_path / "odo.txt", [f"{frame} 0 l"])
+    with pytest.raises(DataError, match=r"odo\.txt:1: odometry sequence must be a number"):
+        read_split_file(odometry, layout="odometry")
+    godard = write_split(tmp_path / "godard.txt", [f"{DRIVE}/image_02/data/{frame}.jpg"])
+    with pytest.raises(DataError, match=r"godard\.txt:1: expected"):
+        read_split_file(godard)
+
+
+def test_only_image_files_are_frames_of_an_odometry_sequence(tmp_path):
+    # A stray file with a numeric name (a note, a depth map of another tool) is not a frame of the sequence.
+    root = write_odometry_tree(tmp_path / "odometry", {"00": 4}, 48, 16)
+    (root / "sequences" / "00" / "image_2" / "000004.txt").write_text("not an image")
+    assert OdometrySequence(root, "00").frames == [0, 1, 2, 3]
+    from superdepth.data.kitti.odometry import OdometryLayout, sequence_entries
+
+    assert [e.frame for e in sequence_entries(OdometryLayout(root), ["00"])] == [0, 1, 2, 3]
+
+
 # 6. Split entries name folders inside the data root only.
 def test_split_entries_outside_the_data_root_are_refused(tmp_path):
     for bad in ("../outside_sync", f"{DATE}/../../outside_sync", "/outside_sync"):

@@ -26,7 +26,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--camera-z", action="store_true", help="velodyne: camera z as depth instead of the standard velodyne x"
     )
     parser.add_argument("--dense-gt-root", help="KITTI depth-benchmark root (for --source dense_png)")
-    parser.add_argument("--format", choices=("superdepth", "monodepth2"), default="superdepth", dest="output_format")
+    parser.add_argument(
+        "--format",
+        choices=("superdepth", "monodepth2"),
+        default="superdepth",
+        dest="output_format",
+        help="monodepth2: its pickled gt_depths.npz layout (an 'r' line still gets camera 3's ground truth, where "
+        "monodepth2's exporter projects into camera 2)",
+    )
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     output = Path(args.output) if args.output else Path(args.split).parent / "gt_depths.npz"

@@ -35,7 +35,7 @@ AVERAGE_ROWS = (("train", "Train avg"), ("test", "Test avg"), ("overall", "Overa
 
 def sequence_name(sequence: str | int) -> str:
     text = str(sequence)
-    if not text.isdigit():
+    if not (text.isascii() and text.isdigit()):  # isdigit alone takes '²' and '٣'; int() refuses or misreads them
         raise ConfigError(f"an odometry sequence is a number such as '09', got {sequence!r}")
     return f"{int(text):02d}"
 

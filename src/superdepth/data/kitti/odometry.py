@@ -24,7 +24,7 @@ from superdepth.data.kitti.frames import (
     read_rgb_image,
 )
 from superdepth.data.kitti.raw import require_root
-from superdepth.data.kitti.splits import SplitEntry, read_split_file
+from superdepth.data.kitti.splits import SplitEntry, is_decimal, read_split_file
 from superdepth.errors import DataError
 
 __all__ = ["GROUND_TRUTH_SEQUENCES", "KittiOdometryDataset", "OdometryLayout", "OdometrySequence", "read_poses"]
@@ -71,16 +71,17 @@ def _frame_images(directory: Path) -> dict[int, str]:
         names = os.listdir(directory)
     except (FileNotFoundError, NotADirectoryError):
         return {}
-    return {
-        int(name.split(".")[0]): name
-        for name in names
-        if name.lower().endswith(IMAGE_EXTENSIONS) and name.split(".")[0].isdigit()
-    }
+    return {int(name.split(".")[0]): name for name in names if _is_frame_image(name)}
+
+
+def _is_frame_image(name: str) -> bool:
+    """``name`` is a frame's image: ``<digits>.<image extension>`` (other files beside the images are not frames)."""
+    return name.lower().endswith(IMAGE_EXTENSIONS) and is_decimal(name.split(".")[0])
 
 
 def _sequence_name(sequence: str | int) -> str:
     text = str(sequence)
-    if not text.isdigit():
+    if not is_decimal(text):
         raise ValueError(f"an odometry sequence is a number such as '09', got {sequence!r}")
     return f"{int(text):02d}"
 
@@ -200,7 +201,7 @@ class OdometrySequence:
     def frames(self) -> list[int]:
         """Frame indices of the left colour images, ascending."""
         directory = self.layout.image_dir(self.name, 2)
-        return sorted(int(n.split(".")[0]) for n in self._cache.names(directory) if n.split(".")[0].isdigit())
+        return sorted(int(n.split(".")[0]) for n in self._cache.names(directory) if _is_frame_image(n))
 
     @property
     def calibration(self) -> OdometryCalibration:
@@ -231,7 +232,7 @@ def sequence_entries(layout: OdometryLayout, sequences: Sequence[str | int]) -> 
         directory = layout.image_dir(name, 2)
         if not directory.is_dir():
             raise FileNotFoundError(f"odometry sequence images not found: {directory}. {README_HINT}")
-        frames = sorted(int(n.split(".")[0]) for n in cache.names(directory) if n.split(".")[0].isdigit())
+        frames = sorted(int(n.split(".")[0]) for n in cache.names(directory) if _is_frame_image(n))
         entries += [SplitEntry(name, frame, "l", i + 1, directory) for i, frame in enumerate(frames)]
     if not entries:
         raise ValueError(f"no frames found in odometry sequences {list(sequences)} under {layout.root}")

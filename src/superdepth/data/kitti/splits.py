@@ -18,7 +18,14 @@ from pathlib import Path
 
 from superdepth.errors import DataError, SuperDepthError
 
-__all__ = ["MissingFilesError", "SplitEntry", "check_files_exist", "check_inside_root", "read_split_file"]
+__all__ = [
+    "MissingFilesError",
+    "SplitEntry",
+    "check_files_exist",
+    "check_inside_root",
+    "is_decimal",
+    "read_split_file",
+]
 
 SIDE_TO_CAMERA = {"l": 2, "r": 3}
 
@@ -57,6 +64,12 @@ class SplitEntry:
         return f"{self.split_file}:{self.line_number}"
 
 
+def is_decimal(text: str) -> bool:
+    """``text`` is a non-negative integer in ASCII digits. ``str.isdigit`` alone also takes '²' (which ``int``
+    refuses) and '٣' or '１' (which ``int`` reads as 3 and 1)."""
+    return text.isascii() and text.isdigit()
+
+
 def read_split_file(path: str | Path, layout: str = "raw") -> list[SplitEntry]:
     """Read a split file.
 
@@ -90,10 +103,10 @@ def read_split_file(path: str | Path, layout: str = "raw") -> list[SplitEntry]:
         side = fields[2] if len(fields) == 3 else "l"
         if side not in SIDE_TO_CAMERA:
             raise DataError(f"{where}: side must be 'l' or 'r', got {side!r}")
-        if not frame_text.isdigit():
+        if not is_decimal(frame_text):
             raise DataError(f"{where}: frame index must be a non-negative integer, got {frame_text!r}")
         if layout == "odometry":
-            if not folder.isdigit():
+            if not is_decimal(folder):
                 raise DataError(f"{where}: odometry sequence must be a number such as '09', got {folder!r}")
             folder = f"{int(folder):02d}"
         else:
@@ -118,7 +131,7 @@ def _image_path_entry(image_path: str, line_number: int, split_file: Path) -> Sp
     camera_text, _, name = rest.partition("/data/")
     stem = name.rsplit(".", 1)[0]
     _check_relative(folder, f"{split_file}:{line_number}")
-    if camera_text not in ("2", "3") or not stem.isdigit() or folder.count("/") != 1:
+    if camera_text not in ("2", "3") or not is_decimal(stem) or folder.count("/") != 1:
         raise DataError(
             f"{split_file}:{line_number}: expected '<date>/<drive>_sync/image_02/data/<frame>.<ext>', "
             f"got {image_path!r}"
