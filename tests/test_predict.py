@@ -321,3 +321,26 @@ def test_video_reader_refuses_bad_files_and_arguments(clip, tmp_path):
         VideoReader(clip, every_n_frames=0)
     with VideoReader(clip, every_n_frames=3, max_frames=1) as video:
         assert video.frame_count == 1 and [i for i, _ in video] == [0]
+
+
+def test_a_focal_length_for_several_image_widths_and_a_baseline_in_millimetres_are_warned_about(
+    checkpoint, tmp_path, caplog
+):
+    import logging
+
+    # focal_px is one focal length in pixels at the input width: right for one width of a mixed folder at most.
+    folder = tmp_path / "mixed"
+    folder.mkdir()
+    for name, width in (("narrow.png", 64), ("wide.png", 128)):  # the network's aspect ratio: nothing else to warn
+        Image.fromarray(np.full((width // 2, width, 3), 100, np.uint8)).save(folder / name)
+    with caplog.at_level(logging.WARNING, logger="superdepth.predict"):
+        result = _predict(
+            checkpoint, f"input={folder}", f"output_dir={tmp_path / 'out'}", "focal_px=500", "baseline_m=120"
+        )
+    assert result["failed"] == {}
+    assert "focal_px=500 is a focal length at one image width, but the inputs are 64 and 128 px wide" in caplog.text
+    assert "baseline_m=120: metres" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="superdepth.predict"):
+        _predict(checkpoint, f"input={folder / 'wide.png'}", f"output_dir={tmp_path / 'one'}", "focal_px=500")
+    assert "focal_px" not in caplog.text and "baseline_m" not in caplog.text

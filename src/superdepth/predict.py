@@ -87,6 +87,8 @@ IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".p
 LOG_FILE = "predict.log"
 
 _GLOB_MAGIC = re.compile(r"[*?[]")
+# Above this, baseline_m is more likely millimetres than metres (stereo rigs on cars and robots: 0.05-1.5 m).
+_WIDEST_PLAUSIBLE_BASELINE_M = 5.0
 
 
 def collect_inputs(spec: str) -> list[Path]:
@@ -416,6 +418,21 @@ def _intrinsics(
     return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
 
 
+def _warn_one_focal_for_several_widths(cfg: DictConfig, width: int, widths: list[int]) -> None:
+    """Warn once when ``focal_px`` (pixels at the input width) meets a second input width: it can be right for
+    one of them at most, and depth scales with it."""
+    if cfg.focal_px is None or width in widths:
+        return
+    widths.append(width)
+    if len(widths) == 2:
+        log.warning(
+            "focal_px=%g is a focal length at one image width, but the inputs are %d and %d px wide: depth of the "
+            "images of the other width is off by the ratio of the widths; predict each size with its own focal_px",
+            cfg.focal_px,
+            *widths,
+        )
+
+
 def _report_resize(predictor: DepthPredictor, width: int, height: int, reported: set[tuple[int, int]]) -> None:
     """Say once per input size how the network saw it: stretched to another aspect ratio, or padded."""
     if (width, height) in reported:
@@ -462,10 +479,17 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
         compile=bool(cfg.compile),
     )
     calibration = read_calibration(cfg.calib) if cfg.get("calib") is not None else None
+    if cfg.baseline_m is not None and cfg.baseline_m > _WIDEST_PLAUSIBLE_BASELINE_M:
+        log.warning(
+            "baseline_m=%g: metres (a baseline written in millimetres, 120 for 12 cm, makes every depth 1000x too "
+            "large); and a monocular model keeps its training rig's baseline (leave baseline_m unset)",
+            cfg.baseline_m,
+        )
     baseline = float(cfg.baseline_m) if cfg.baseline_m is not None else predictor.baseline
     if calibration is not None:
         baseline = calibration.baseline
     reported_sizes: set[tuple[int, int]] = set()
+    widths: list[int] = []  # the input widths seen, in order
     vmin, vmax = (None, None) if cfg.disp_range is None else (float(cfg.disp_range[0]), float(cfg.disp_range[1]))
     output_dir = create_output_dir(cfg.output_dir)
     written: list[str] = []
@@ -480,6 +504,7 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
                 for frame, disp_full in zip(batch, disparities):
                     h, w = frame.rgb.shape[:2]
                     _report_resize(predictor, w, h, reported_sizes)
+                    _warn_one_focal_for_several_widths(cfg, w, widths)
                     colours = viz.colorize(disp_full, cmap=cfg.colormap, vmin=vmin, vmax=vmax)
                     frame.stem.parent.mkdir(parents=True, exist_ok=True)  # a glob's subfolders: a/frame, b/frame
                     Image.fromarray(colours).save(f"{frame.stem}_disp.png")
