@@ -9,7 +9,8 @@ safe, not the config inside it: a ``_target_`` of e.g. ``webbrowser.GenericBrows
 
 - a ``_target_`` that is not in ``TRUSTED_TARGETS`` (the project's own models, losses, up-samplers and data
   module, and the torch optimisers / schedulers and Lightning Trainer that its configs may name), wherever it
-  sits: nested in a value, in a list, in ``_args_``, with or without ``_partial_``;
+  sits: nested in a value, in a list, in ``_args_``, with or without ``_partial_``; the ``model`` node a loader
+  builds is checked again against ``MODEL_TARGETS`` (no Trainer, logger, callback or data module inside a model);
 - any ``${...}`` interpolation, in a key or a value: stored configs are saved resolved, and a resolver such as
   ``oc.decode`` or ``oc.env`` would create nodes or read the environment only after the check;
 
@@ -39,9 +40,10 @@ __all__ = [
 
 TRUSTED_TARGETS_ENV = "SUPERDEPTH_TRUSTED_TARGETS"
 
-TRUSTED_TARGETS = frozenset(
+# What a model is built from: loading a checkpoint builds only its config's `model` node, against this list.
+MODEL_TARGETS = frozenset(
     {
-        # The project's own classes that conf/ instantiates.
+        # The project's own classes that conf/ instantiates into a model.
         "superdepth.system.SuperDepthModule",
         "superdepth.networks.dispnet.DispNet",
         "superdepth.networks.posenet.PoseNet",
@@ -51,18 +53,6 @@ TRUSTED_TARGETS = frozenset(
         "superdepth.networks.upsamplers.SubPixel",
         "superdepth.losses.objectives.StereoLoss",
         "superdepth.losses.objectives.MultiViewLoss",
-        "superdepth.data.datamodule.KittiDataModule",
-        "lightning.pytorch.Trainer",
-        # The loggers and callbacks of conf/logger and conf/callbacks: they take paths, names and numbers. The run
-        # config of every checkpoint names them, though nothing that reads a checkpoint builds them.
-        "lightning.pytorch.loggers.TensorBoardLogger",
-        "lightning.pytorch.loggers.CSVLogger",
-        "lightning.pytorch.loggers.WandbLogger",
-        "lightning.pytorch.loggers.MLFlowLogger",
-        "lightning.pytorch.callbacks.ModelCheckpoint",
-        "lightning.pytorch.callbacks.LearningRateMonitor",
-        "lightning.pytorch.callbacks.EarlyStopping",
-        "superdepth.callbacks.StepProgressBar",
         # Optimisers and schedulers a user may choose on the command line (model.optimizer._target_=...): classes
         # that only take numbers and the parameters / optimiser they are given, nothing that takes a callable.
         "torch.optim.Adam",
@@ -81,8 +71,9 @@ TRUSTED_TARGETS = frozenset(
     }
 )
 
-# What a run config names but no model holds: loading a model builds only its `model` node, against the
-# allowlist without these, so a stored config cannot have a Trainer, a logger or a data module built at load.
+# What a run config names besides its model: the data module, the Trainer, and the loggers and callbacks of
+# conf/logger and conf/callbacks (they take paths, names and numbers). Every checkpoint's run config names them,
+# though nothing that reads a checkpoint builds them, and they are refused inside its `model` node.
 _RUN_ONLY_TARGETS = frozenset(
     {
         "superdepth.data.datamodule.KittiDataModule",
@@ -97,7 +88,8 @@ _RUN_ONLY_TARGETS = frozenset(
         "superdepth.callbacks.StepProgressBar",
     }
 )
-MODEL_TARGETS = TRUSTED_TARGETS - _RUN_ONLY_TARGETS
+
+TRUSTED_TARGETS = MODEL_TARGETS | _RUN_ONLY_TARGETS
 
 _HYDRA_FLAGS = ("_partial_", "_recursive_", "_convert_")
 
