@@ -87,6 +87,10 @@ IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".p
 LOG_FILE = "predict.log"
 
 _GLOB_MAGIC = re.compile(r"[*?[]")
+# What is written per picture (appended to its stem) and per video (to its prefix): the writers below and the
+# check that no output lands on an input both read these.
+DISP_SUFFIX, DEPTH_SUFFIX, CLOUD_SUFFIX = "_disp.png", "_depth.npy", ".ply"
+VIDEO_SUFFIX = "_disp.mp4"
 # Above this, baseline_m is more likely millimetres than metres (stereo rigs on cars and robots: 0.05-1.5 m).
 _WIDEST_PLAUSIBLE_BASELINE_M = 5.0
 
@@ -170,7 +174,7 @@ def _refuse_outputs_over_inputs(spec: str, prefixes: dict[Path, Path]) -> None:
     inputs = {os.path.normcase(os.path.abspath(file)): file for file in prefixes}
     for file, prefix in prefixes.items():
         if file.suffix.lower() in VIDEO_SUFFIXES:
-            outputs = [Path(f"{prefix}_disp.mp4")]
+            outputs = [Path(f"{prefix}{VIDEO_SUFFIX}")]
             frames = os.path.normcase(os.path.abspath(prefix))
             inside = [f for key, f in inputs.items() if os.path.dirname(key) == frames]
             if inside:
@@ -179,7 +183,7 @@ def _refuse_outputs_over_inputs(spec: str, prefixes: dict[Path, Path]) -> None:
                     "written to; give an output_dir outside the input folders"
                 )
         else:
-            outputs = [Path(f"{prefix}{suffix}") for suffix in ("_disp.png", "_depth.npy", ".ply")]
+            outputs = [Path(f"{prefix}{suffix}") for suffix in (DISP_SUFFIX, DEPTH_SUFFIX, CLOUD_SUFFIX)]
         for output in outputs:
             clash = inputs.get(os.path.normcase(os.path.abspath(output)))
             if clash is not None:
@@ -379,7 +383,7 @@ class _VideoOutputs:
         if frame.source != self._source:
             self.close()
             self._source = frame.source
-            path = frame.prefix.with_name(f"{frame.prefix.name}_disp.mp4")
+            path = frame.prefix.with_name(f"{frame.prefix.name}{VIDEO_SUFFIX}")
             # 25 fps when the container records no rate: the commonest default, and any rate plays.
             rate = frame.video_rate or Fraction(25)
             self._writer = DisparityVideoWriter(path, rate, colours.shape[1], colours.shape[0])
@@ -507,23 +511,23 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
                     _warn_one_focal_for_several_widths(cfg, w, widths)
                     colours = viz.colorize(disp_full, cmap=cfg.colormap, vmin=vmin, vmax=vmax)
                     frame.stem.parent.mkdir(parents=True, exist_ok=True)  # a glob's subfolders: a/frame, b/frame
-                    Image.fromarray(colours).save(f"{frame.stem}_disp.png")
-                    written.append(f"{frame.stem}_disp.png")
+                    Image.fromarray(colours).save(f"{frame.stem}{DISP_SUFFIX}")
+                    written.append(f"{frame.stem}{DISP_SUFFIX}")
                     if frame.is_video_frame and cfg.video_out:
                         videos.write(frame, colours)
                     K = _intrinsics(cfg, predictor, w, h, calibration)
                     if K is not None and baseline > 0:
                         depth = disparity_to_metric_depth(torch.from_numpy(disp_full), K[0, 0], baseline).numpy()
-                        np.save(f"{frame.stem}_depth.npy", depth)
-                        written.append(f"{frame.stem}_depth.npy")
+                        np.save(f"{frame.stem}{DEPTH_SUFFIX}", depth)
+                        written.append(f"{frame.stem}{DEPTH_SUFFIX}")
                         if cfg.point_cloud:
-                            write_ply(Path(f"{frame.stem}.ply"), depth, frame.rgb, K)
-                            written.append(f"{frame.stem}.ply")
+                            write_ply(Path(f"{frame.stem}{CLOUD_SUFFIX}"), depth, frame.rgb, K)
+                            written.append(f"{frame.stem}{CLOUD_SUFFIX}")
                 predicted += len(batch)
         finally:
             videos.close()
         written.extend(videos.written)
-        if predicted and not any(p.endswith("_depth.npy") for p in written):
+        if predicted and not any(p.endswith(DEPTH_SUFFIX) for p in written):
             log.warning("no depth written: the checkpoint has no training calibration; give focal_px= and baseline_m=")
     return {"written": written, "failed": failed}
 
