@@ -91,6 +91,9 @@ class DepthPredictor:
         module: the ``SuperDepthModule`` (eval mode).
         height, width: the network's training size (pixels).
         focal_over_width, baseline: the training calibration (``fx / W`` and metres; 0 when not recorded).
+        disparity_offset: the training pair's ``(cx_right - cx_left) / W`` (a stereo folder's ``doffs``; 0 for
+            KITTI and for models trained before it was recorded). The network predicts the shift it saw between
+            its training views, so depth is ``fx B / ((d + disparity_offset) W)`` whatever the camera.
     """
 
     def __init__(
@@ -118,6 +121,8 @@ class DepthPredictor:
         self.height, self.width = int(run_cfg.resolution.height), int(run_cfg.resolution.width)
         focal_over_width, baseline = (float(v) for v in module.calibration.detach().cpu())
         self.focal_over_width, self.baseline = focal_over_width, baseline
+        offset = getattr(module, "disparity_offset", None)
+        self.disparity_offset = 0.0 if offset is None else float(offset)
         intrinsics = getattr(module, "intrinsics", None)
         self._intrinsics = None if intrinsics is None or not bool(intrinsics.any()) else intrinsics.cpu().tolist()
         self.compiled = compile and compile_modules([self.module.depth_net], self.device.type, key="compile")
@@ -153,7 +158,9 @@ class DepthPredictor:
                 raise ConfigError("give calib= or K= / baseline=, not both")
             K, baseline = calibration_at(calib, batch.shape[-1], batch.shape[-2])
         disparity = self.disparity_batch(batch)
-        depth = disparity_to_metric_depth(disparity, self.focal_px(batch.shape[-1], K), self.baseline_m(baseline))
+        depth = disparity_to_metric_depth(
+            disparity, self.focal_px(batch.shape[-1], K), self.baseline_m(baseline), self.disparity_offset
+        )
         return depth.to(batch.device) if as_tensor else depth[0, 0].numpy()
 
     def focal_px(self, width: int, K: Any = None) -> float:
@@ -239,10 +246,13 @@ def calibration_at(path: str | Path, width: int, height: int) -> tuple[np.ndarra
     return calibration.K_at(width, height), calibration.baseline
 
 
-def disparity_to_metric_depth(disparity: torch.Tensor, focal_px: float, baseline_m: float) -> torch.Tensor:
-    """Depth (metres) of disparity (..., H, W) as a fraction of width: ``fx B / (d W)``; tiny disparities clamp."""
+def disparity_to_metric_depth(
+    disparity: torch.Tensor, focal_px: float, baseline_m: float, disparity_offset: float = 0.0
+) -> torch.Tensor:
+    """Depth (metres) of disparity (..., H, W) as a fraction of width: ``fx B / ((d + o) W)``, ``o`` the training
+    pair's ``(cx_right - cx_left) / W`` (0 for KITTI); tiny disparities clamp."""
     width = disparity.shape[-1]
-    return (focal_px * baseline_m / width) / disparity.clamp_min(1e-6)
+    return (focal_px * baseline_m / width) / (disparity + disparity_offset).clamp_min(1e-6)
 
 
 def _resize(tensor: torch.Tensor, height: int, width: int, antialias: bool = False) -> torch.Tensor:

@@ -437,6 +437,22 @@ def _warn_one_focal_for_several_widths(cfg: DictConfig, width: int, widths: list
         )
 
 
+def _warn_offset_unlike_training(calibration: Any, predictor: DepthPredictor, width: int) -> bool:
+    """Warn when ``calib=``'s ``doffs`` is not the training pair's: the network predicts the shift between the
+    views it was trained on, so depth adds the training offset and the file's goes unused. True once checked."""
+    offset = calibration.disparity_offset(width)
+    if abs(offset - predictor.disparity_offset) > 1e-4:
+        log.warning(
+            "calib=%s: doffs=%g px (%.5f of the width), but the model was trained on a pair with %.5f: depth uses "
+            "the training pair's offset, which the predicted disparity carries",
+            calibration.path,
+            calibration.doffs,
+            offset,
+            predictor.disparity_offset,
+        )
+    return True
+
+
 def _report_resize(predictor: DepthPredictor, width: int, height: int, reported: set[tuple[int, int]]) -> None:
     """Say once per input size how the network saw it: stretched to another aspect ratio, or padded."""
     if (width, height) in reported:
@@ -492,6 +508,7 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
     baseline = float(cfg.baseline_m) if cfg.baseline_m is not None else predictor.baseline
     if calibration is not None:
         baseline = calibration.baseline
+    warned_offset = False
     reported_sizes: set[tuple[int, int]] = set()
     widths: list[int] = []  # the input widths seen, in order
     vmin, vmax = (None, None) if cfg.disp_range is None else (float(cfg.disp_range[0]), float(cfg.disp_range[1]))
@@ -516,8 +533,12 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
                     if frame.is_video_frame and cfg.video_out:
                         videos.write(frame, colours)
                     K = _intrinsics(cfg, predictor, w, h, calibration)
+                    if calibration is not None and not warned_offset:
+                        warned_offset = _warn_offset_unlike_training(calibration, predictor, w)
                     if K is not None and baseline > 0:
-                        depth = disparity_to_metric_depth(torch.from_numpy(disp_full), K[0, 0], baseline).numpy()
+                        depth = disparity_to_metric_depth(
+                            torch.from_numpy(disp_full), K[0, 0], baseline, predictor.disparity_offset
+                        ).numpy()
                         np.save(f"{frame.stem}{DEPTH_SUFFIX}", depth)
                         written.append(f"{frame.stem}{DEPTH_SUFFIX}")
                         if cfg.point_cloud:

@@ -50,6 +50,13 @@ STAGES = ("stereo", "pose")
 NONFINITE_POLICIES = ("raise", "skip")
 
 
+def _disparity_offset(batch: Mapping[str, Any]) -> torch.Tensor | float:
+    """The batch's ``disparity_offset`` (B,) float32 (``(cx_right - cx_left) / W``), or 0.0 for a batch without one
+    (hand-made batches, views that share one K)."""
+    offset = batch.get("disparity_offset")
+    return 0.0 if offset is None else offset.float()
+
+
 class NonFiniteLossError(RuntimeError):
     """A training loss became NaN or infinite; raised instead of stepping the optimiser with it."""
 
@@ -141,6 +148,9 @@ class SuperDepthModule(pl.LightningModule):
         # The training calibration (focal length / image width, baseline in metres), recorded from the first
         # training batch and saved with the weights, so a checkpoint alone turns disparity into metric depth.
         self.register_buffer("calibration", torch.zeros(2))
+        # With it, the stereo pair's (cx_right - cx_left) / W (a stereo folder's doffs; 0 for KITTI), which
+        # depth from disparity needs as well: fx B / ((d + offset) W).
+        self.register_buffer("disparity_offset", torch.zeros(()))
         # The training camera's intrinsics as fractions of the image size (fx / W, fy / H, cx / W, cy / H), from
         # the same batch: a point cloud at any size needs the principal point too. Zeros until recorded.
         self.register_buffer("intrinsics", torch.zeros(4))
@@ -221,10 +231,15 @@ class SuperDepthModule(pl.LightningModule):
         if not bool(self.calibration.any()):
             focal_over_width = batch["K"][0, 0, 0].float() / image.shape[-1]
             self.calibration.copy_(torch.stack([focal_over_width, batch["baseline"][0].float()]))
+            offset = _disparity_offset(batch)
+            if torch.is_tensor(offset):
+                self.disparity_offset.copy_(offset[0])
             K, (height, width) = batch["K"][0].float(), image.shape[-2:]
             cx = K[0, 2]
-            if "mirrored" in batch and bool(batch["mirrored"][0]):  # a flipped sample has cx -> W - 1 - cx
-                cx = (width - 1) - cx
+            if "mirrored" in batch and bool(batch["mirrored"][0]):
+                # A mirrored target is the right camera (a flip-with-swap, or an `r` line): cx -> W - 1 - cx
+                # undoes the mirror, less the offset gives the left camera's, which the rest of the batch has.
+                cx = (width - 1) - cx - self.disparity_offset * width
             self.intrinsics.copy_(torch.stack([K[0, 0] / width, K[1, 1] / height, cx / width, K[1, 2] / height]))
         loss, terms, disparities = self.objective(batch)
         if not torch.isfinite(loss):
@@ -252,7 +267,10 @@ class SuperDepthModule(pl.LightningModule):
             disparity = disparity.float()
             if disparity.shape[-2:] != (height, width):
                 disparity = F.interpolate(disparity, size=(height, width), mode="bilinear", align_corners=False)
-            depth = disparity_to_depth(disparity, K[:, 0, 0].float(), batch["baseline"].float(), width)
+            depth = disparity_to_depth(
+                disparity, K[:, 0, 0].float(), batch["baseline"].float(), width,
+                disparity_offset=_disparity_offset(batch),
+            )  # fmt: skip
             # PoseNet stacks the frames along channels itself, so the memory format of its inputs does not matter.
             poses = self.pose_net(image.float(), context.float())
             return self.multiview_loss(image.float(), context.float(), depth, poses.transforms, K.float())
@@ -287,6 +305,8 @@ class SuperDepthModule(pl.LightningModule):
         # training-resolution K; the protocol resizes the disparity to the GT size, then converts.
         focal_train = batch["K"][:, 0, 0].float()
         baseline = batch["baseline"].float()
+        offset = _disparity_offset(batch)
+        offsets = offset.tolist() if torch.is_tensor(offset) else [offset] * disparity.shape[0]
         mirrored = batch["mirrored"].tolist() if "mirrored" in batch else [False] * disparity.shape[0]
         for i in range(disparity.shape[0]):
             gt_height, gt_width = (int(v) for v in batch["gt_size"][i])
@@ -296,6 +316,7 @@ class SuperDepthModule(pl.LightningModule):
                 (gt_height, gt_width),
                 focal_train[i] * gt_width / train_width,
                 baseline[i],
+                disparity_offset=offsets[i],
             )
             if mirrored[i]:
                 # An `r` split line arrives mirrored (its stereo partner on its right, as training wants); the
@@ -388,6 +409,9 @@ class SuperDepthModule(pl.LightningModule):
     def _load_from_state_dict(self, state_dict: dict[str, Any], prefix: str, *args: Any, **kwargs: Any) -> None:
         # Checkpoints written before the intrinsics were recorded load with them unknown (zeros), as untrained.
         state_dict.setdefault(prefix + "intrinsics", torch.zeros(4))
+        # Those written before the disparity offset was recorded were trained on pairs that share one K (all that
+        # the loaders then gave depth for): offset 0.
+        state_dict.setdefault(prefix + "disparity_offset", torch.zeros(()))
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:

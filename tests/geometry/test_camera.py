@@ -140,6 +140,27 @@ def test_disparity_to_depth_known_value_and_round_trip() -> None:
     torch.testing.assert_close(depth_to_disparity(depth, focal, baseline, 1242), random_disparity)
 
 
+def test_principal_points_that_differ_enter_depth_as_a_disparity_offset() -> None:
+    # Points seen by a rectified pair whose right camera has its principal point doffs px further right
+    # (Middlebury's calib.txt): the observed shift x_l - x_r is f B / Z - doffs, not f B / Z.
+    f, baseline, width, cx_left, doffs = 3979.911, 0.193001, 2964, 1244.772, 124.343
+    x = torch.tensor([[-0.4, 0.0, 0.7]], dtype=torch.float64)
+    z = torch.tensor([[1.5, 3.0, 8.0]], dtype=torch.float64)
+    x_left = f * x / z + cx_left
+    x_right = f * (x - baseline) / z + cx_left + doffs
+    observed = (x_left - x_right) / width
+    offset = doffs / width
+    torch.testing.assert_close(disparity_to_depth(observed, f, baseline, width, disparity_offset=offset), z)
+    # Middlebury's own formula, Z = f B / (d + doffs), on one value: 100 px of shift is 3.424 m.
+    one = disparity_to_depth(torch.tensor([100.0 / width]), f, baseline, width, disparity_offset=offset)
+    assert one.item() == pytest.approx(f * baseline / (100.0 + doffs)) and one.item() == pytest.approx(3.4239, abs=1e-4)
+    torch.testing.assert_close(depth_to_disparity(z, f, baseline, width, disparity_offset=offset), observed)
+    # Per image as (B,), like focal and baseline.
+    batch = torch.full((2, 1, 2, 2), 0.05, dtype=torch.float64)
+    per_image = disparity_to_depth(batch, f, baseline, width, disparity_offset=torch.tensor([0.0, 0.05]))
+    torch.testing.assert_close(per_image[1], per_image[0] / 2)
+
+
 def test_disparity_depth_divisions_are_guarded() -> None:
     depth = disparity_to_depth(torch.tensor([0.0, -0.1]), 720.0, 0.5, 1000, min_disparity=1e-4)
     torch.testing.assert_close(depth, torch.full((2,), 720.0 * 0.5 / (1e-4 * 1000)))

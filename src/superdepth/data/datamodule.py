@@ -2,28 +2,30 @@
 
 Batch contract (a plain dict; ``B`` batch, ``N`` context frames, ``H x W`` the training resolution):
 
-=================  =====================  =======  ============================================================
-key                shape                  dtype    meaning
-=================  =====================  =======  ============================================================
-``image``          (B, 3, H, W)           float32  target view in [0, 1] (left camera, or the mirrored right one)
-``stereo``         (B, 3, H, W)           float32  its stereo partner, always to its right:
-                                                   ``image(x) ~ stereo(x - d W)`` (``stereo_warp`` right_to_left)
-``context``        (B, N, 3, H, W)        float32  target camera at frames ``frame + context_offsets[i]``
-``context_stereo`` (B, N, 3, H, W)        float32  partner camera at those frames (when configured / flipping)
-``K``              (B, 3, 3)              float32  intrinsics at H x W, pixels (pixel centres at integers)
-``baseline``       (B,)                   float32  stereo baseline from calibration, metres
-``pose``           (B, 4, 4)              float32  target camera -> world (where the layout has poses)
-``context_pose``   (B, N, 4, 4)           float32  target camera -> context camera, ``T_target_to_source`` of
-                                                   ``view_warp`` (where the layout has poses and N > 0)
-``gt_depth``       (B, 1, Hg, Wg)         float32  evaluation splits: GT depth at the raw resolution, metres,
-                                                   0 = none, zero-padded to the largest in the batch
-``gt_size``        (B, 2)                 int64    (height, width) of each unpadded ``gt_depth``
-``drive``          list of B str                   split folder (``<date>/<drive>_sync`` or sequence ``"09"``)
-``frame``          (B,)                   int64    frame index of the target
-``camera``         (B,)                   int64    KITTI camera the target image comes from (2 or 3)
-``mirrored``       (B,)                   bool     the target image is mirrored (flip, or an ``r`` split line)
-``index``          (B,)                   int64    0-based entry of the split file (row of an exported GT)
-=================  =====================  =======  ============================================================
+====================  =====================  =======  ============================================================
+key                   shape                  dtype    meaning
+====================  =====================  =======  ============================================================
+``image``             (B, 3, H, W)           float32  target view in [0, 1] (left camera, or the mirrored right one)
+``stereo``            (B, 3, H, W)           float32  its stereo partner, always to its right:
+                                                      ``image(x) ~ stereo(x - d W)`` (``stereo_warp`` right_to_left)
+``context``           (B, N, 3, H, W)        float32  target camera at frames ``frame + context_offsets[i]``
+``context_stereo``    (B, N, 3, H, W)        float32  partner camera at those frames (when configured / flipping)
+``K``                 (B, 3, 3)              float32  intrinsics at H x W, pixels (pixel centres at integers)
+``baseline``          (B,)                   float32  stereo baseline from calibration, metres
+``disparity_offset``  (B,)                   float32  ``(cx_right - cx_left) / W`` of the pair (0 for KITTI): depth is
+                                                      ``fx B / ((d + disparity_offset) W)``
+``pose``              (B, 4, 4)              float32  target camera -> world (where the layout has poses)
+``context_pose``      (B, N, 4, 4)           float32  target camera -> context camera, ``T_target_to_source`` of
+                                                      ``view_warp`` (where the layout has poses and N > 0)
+``gt_depth``          (B, 1, Hg, Wg)         float32  evaluation splits: GT depth at the raw resolution, metres,
+                                                      0 = none, zero-padded to the largest in the batch
+``gt_size``           (B, 2)                 int64    (height, width) of each unpadded ``gt_depth``
+``drive``             list of B str                   split folder (``<date>/<drive>_sync`` or sequence ``"09"``)
+``frame``             (B,)                   int64    frame index of the target
+``camera``            (B,)                   int64    KITTI camera the target image comes from (2 or 3)
+``mirrored``          (B,)                   bool     the target image is mirrored (flip, or an ``r`` split line)
+``index``             (B,)                   int64    0-based entry of the split file (row of an exported GT)
+====================  =====================  =======  ============================================================
 
 Keys that a dataset does not provide are absent (never ``None``). Poses come from ``poses/XX.txt`` (odometry,
 sequences 00-10) or OXTS packets (raw, when present). Raw sizes vary (375x1242, 370x1224, 374x1238,

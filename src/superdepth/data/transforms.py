@@ -2,8 +2,9 @@
 
 A *sample* is a dict as produced by the KITTI datasets (see ``superdepth.data.datamodule`` for the keys):
 ``image`` / ``stereo`` ``(3, H, W)``, optional ``context`` / ``context_stereo`` ``(N, 3, H, W)``, ``K`` ``(3, 3)``,
-``baseline`` ``()``, optional ``context_pose`` ``(N, 4, 4)`` (target -> context camera), ``pose`` ``(4, 4)``
-(target camera -> world), ``gt_depth`` ``(1, H_raw, W_raw)``, and the identifiers ``camera`` / ``mirrored``.
+``baseline`` ``()``, ``disparity_offset`` ``()`` (``(cx_right - cx_left) / W``), optional ``context_pose``
+``(N, 4, 4)`` (target -> context camera), ``pose`` ``(4, 4)`` (target camera -> world), ``gt_depth``
+``(1, H_raw, W_raw)``, and the identifiers ``camera`` / ``mirrored``.
 
 Stereo samples are kept *canonical*: ``stereo`` is the camera to the right of ``image`` (in image space), so
 ``image(x) ~ stereo(x - d * W)`` with the target's disparity ``d`` (``stereo_warp(..., "right_to_left")``) for
@@ -13,6 +14,7 @@ swapping the two roles restores it, which is why the training flip is always a f
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import numpy as np
@@ -144,8 +146,9 @@ def swap_stereo(sample: Mapping[str, object], partner_offset_x: float) -> dict[s
             for a canonical sample, ``-baseline`` after :func:`mirror_sample`).
 
     Returns:
-        The sample seen from the partner camera: poses are re-expressed in the partner's frame,
-        ``camera`` switches between 2 and 3.
+        The sample seen from the partner camera: poses are re-expressed in the partner's frame, ``K`` becomes the
+        partner's (its principal point ``disparity_offset * W`` px to the target's right when the partner is on
+        the right, to its left when it is on the left), ``camera`` switches between 2 and 3.
 
     Raises:
         ValueError: the sample has ``gt_depth`` (ground truth exists for the original target only) or
@@ -169,6 +172,13 @@ def swap_stereo(sample: Mapping[str, object], partner_offset_x: float) -> dict[s
         out["pose"] = out["pose"] @ partner_to_target.to(out["pose"].dtype)
     if "camera" in out:
         out["camera"] = 5 - torch.as_tensor(out["camera"])
+    offset = float(torch.as_tensor(sample.get("disparity_offset", 0.0)))
+    if offset != 0.0:
+        # Both views share K but for the right one's principal point (a stereo folder's doffs): the partner on the
+        # right has cx + offset W, on the left (a mirrored pair) cx - offset W.
+        K = out["K"].clone()
+        K[0, 2] += math.copysign(offset * sample["image"].shape[-1], partner_offset_x)
+        out["K"] = K
     return out
 
 

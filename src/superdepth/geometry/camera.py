@@ -175,17 +175,21 @@ def disparity_to_depth(
     baseline: ScalarOrBatch,
     width: int | float,
     min_disparity: float = 1e-6,
+    disparity_offset: ScalarOrBatch = 0.0,
 ) -> torch.Tensor:
-    """Depth from disparity: ``z = f * B / (d * W)``.
+    """Depth from disparity: ``z = f * B / ((d + o) * W)``.
 
     Args:
-        disparity: disparity as a fraction of image width, e.g. ``(B, 1, H, W)``; any shape when ``focal`` and
-            ``baseline`` are floats.
+        disparity: the observed shift between the views (``x_left - x_right``) as a fraction of image width,
+            e.g. ``(B, 1, H, W)``; any shape when ``focal``, ``baseline`` and ``disparity_offset`` are floats.
         focal: focal length in pixels at image width ``width``; float or ``(B,)`` tensor.
         baseline: stereo baseline, metres; float or ``(B,)`` tensor.
         width: the image width (pixels) at which ``focal`` is given.
-        min_disparity: disparity (fraction of width) is clamped to at least this before dividing, so zero or
+        min_disparity: ``d + o`` (fraction of width) is clamped to at least this before dividing, so zero or
             negative disparity gives a large finite depth instead of inf / negative depth.
+        disparity_offset: ``o``, the principal points' x-difference ``cx_right - cx_left`` as a fraction of
+            width (Middlebury's ``doffs / W``); 0 where both views share one K, as KITTI's rectified cameras do.
+            A fraction of width is the same at every resolution. Float or ``(B,)`` tensor.
 
     Returns:
         depth in metres, same shape as ``disparity``.
@@ -193,8 +197,9 @@ def disparity_to_depth(
     disparity = check_tensor(disparity, "disparity")
     f = _broadcast_calibration(focal, "focal", disparity)
     b = _broadcast_calibration(baseline, "baseline", disparity)
+    offset = _broadcast_calibration(disparity_offset, "disparity_offset", disparity)
     width = check_number(width, "width", positive=True, expected="a positive number of pixels")
-    return f * b / (disparity.clamp(min=min_disparity) * width)
+    return f * b / ((disparity + offset).clamp(min=min_disparity) * width)
 
 
 def depth_to_disparity(
@@ -203,21 +208,26 @@ def depth_to_disparity(
     baseline: ScalarOrBatch,
     width: int | float,
     min_depth: float = 1e-6,
+    disparity_offset: ScalarOrBatch = 0.0,
 ) -> torch.Tensor:
-    """Disparity from depth: ``d = f * B / (z * W)``, a fraction of image width.
+    """Disparity from depth: ``d = f * B / (z * W) - o``, a fraction of image width (the inverse of
+    :func:`disparity_to_depth`).
 
     Args:
-        depth: depth in metres, e.g. ``(B, 1, H, W)``; any shape when ``focal`` and ``baseline`` are floats.
+        depth: depth in metres, e.g. ``(B, 1, H, W)``; any shape when ``focal``, ``baseline`` and
+            ``disparity_offset`` are floats.
         focal: focal length in pixels at image width ``width``; float or ``(B,)`` tensor.
         baseline: stereo baseline, metres; float or ``(B,)`` tensor.
         width: the image width (pixels) at which ``focal`` is given.
         min_depth: depth (metres) is clamped to at least this before dividing, so zero depth stays finite.
+        disparity_offset: ``o = (cx_right - cx_left) / W``, as in :func:`disparity_to_depth`.
 
     Returns:
-        disparity as a fraction of image width, same shape as ``depth``.
+        the observed shift ``x_left - x_right`` as a fraction of image width, same shape as ``depth``.
     """
     depth = check_tensor(depth, "depth")
     f = _broadcast_calibration(focal, "focal", depth)
     b = _broadcast_calibration(baseline, "baseline", depth)
+    offset = _broadcast_calibration(disparity_offset, "disparity_offset", depth)
     width = check_number(width, "width", positive=True, expected="a positive number of pixels")
-    return f * b / (depth.clamp(min=min_depth) * width)
+    return f * b / (depth.clamp(min=min_depth) * width) - offset

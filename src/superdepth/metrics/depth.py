@@ -140,10 +140,11 @@ def disparity_to_depth_at_gt_resolution(
     gt_size: tuple[int, int],
     focal_length_px: float | torch.Tensor,
     baseline_m: float | torch.Tensor,
+    disparity_offset: float | torch.Tensor = 0.0,
 ) -> torch.Tensor:
     """Protocol step 2: resize predicted disparity to the GT size (bilinear), then convert to depth.
 
-    Conversion is z = f * B / (d * W_gt), with f the focal length in pixels at the GT width.
+    Conversion is z = f * B / ((d + o) * W_gt), with f the focal length in pixels at the GT width.
     For a batch whose GT images differ in size call this once per image (B = 1).
 
     Args:
@@ -152,6 +153,8 @@ def disparity_to_depth_at_gt_resolution(
         gt_size: (H, W) of the ground-truth depth map.
         focal_length_px: horizontal focal length in pixels at width W, a scalar or (B,) (per image).
         baseline_m: stereo baseline in metres, a scalar or (B,).
+        disparity_offset: ``o``, the views' principal-point difference ``(cx_right - cx_left) / W``, a scalar or
+            (B,); 0 for KITTI (:func:`~superdepth.geometry.camera.disparity_to_depth`).
 
     Returns:
         (B, 1, H, W) depth in metres.
@@ -173,7 +176,10 @@ def disparity_to_depth_at_gt_resolution(
     disparity_gt = F.interpolate(disparity, size=(height, width), mode="bilinear", align_corners=False)
     focal = _per_image_values(focal_length_px, batch, "focal_length_px", disparity_gt)
     baseline = _per_image_values(baseline_m, batch, "baseline_m", disparity_gt)
-    return disparity_to_depth(disparity_gt, focal.reshape(batch), baseline.reshape(batch), width)
+    offset = _per_image_values(disparity_offset, batch, "disparity_offset", disparity_gt)
+    return disparity_to_depth(
+        disparity_gt, focal.reshape(batch), baseline.reshape(batch), width, disparity_offset=offset.reshape(batch)
+    )
 
 
 def _as_image_list(depth: torch.Tensor | Sequence[torch.Tensor], name: str) -> list[torch.Tensor]:

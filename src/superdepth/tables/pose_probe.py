@@ -324,19 +324,26 @@ def load_stereo_module(path: str | Path) -> Any:
     return module
 
 
-def stereo_depth(module: Any, image: torch.Tensor, K: torch.Tensor, baseline: torch.Tensor) -> torch.Tensor:
+def stereo_depth(
+    module: Any,
+    image: torch.Tensor,
+    K: torch.Tensor,
+    baseline: torch.Tensor,
+    disparity_offset: torch.Tensor | float = 0.0,
+) -> torch.Tensor:
     """Depth ``(B, 1, H, W)`` (metres) of ``image`` ``(B, 3, H, W)`` from a stereo module's disparity.
 
     The disparity (a fraction of width) is resized bilinearly to ``(H, W)`` before the conversion, as the pose
     stage does (``SuperDepthModule._pose_loss``); ``K`` ``(B, 3, 3)`` is at ``(H, W)``, ``baseline`` ``(B,)``
-    metres.
+    metres, ``disparity_offset`` the pair's ``(cx_right - cx_left) / W``, a float or ``(B,)``.
     """
     height, width = image.shape[-2:]
     with torch.no_grad():
         disparity = module.predict_disparity(image).float()
     if disparity.shape[-2:] != (height, width):
         disparity = F.interpolate(disparity, size=(height, width), mode="bilinear", align_corners=False)
-    return disparity_to_depth(disparity, K[:, 0, 0].float(), baseline.float(), width)
+    offset = disparity_offset.float() if torch.is_tensor(disparity_offset) else disparity_offset
+    return disparity_to_depth(disparity, K[:, 0, 0].float(), baseline.float(), width, disparity_offset=offset)
 
 
 def _check_stereo_resolution(module: Any, path: str | Path, width: int, height: int) -> None:
@@ -403,7 +410,9 @@ def load_triplets(
             if stereo is None:
                 depth = reduce_depth(batch["gt_depth"], height, width)
             else:
-                depth = stereo_depth(stereo, batch["image"], batch["K"], batch["baseline"])
+                depth = stereo_depth(
+                    stereo, batch["image"], batch["K"], batch["baseline"], batch.get("disparity_offset", 0.0)
+                )
             parts["image"].append(_to_uint8(batch["image"]))
             parts["context"].append(_to_uint8(batch["context"]))
             parts["K"].append(batch["K"].float())

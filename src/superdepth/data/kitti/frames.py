@@ -262,6 +262,7 @@ class StereoFrameDataset(Dataset):
         # K at the training size by (folder, camera, the raw K it was scaled from): the partner view is loaded
         # with the target's K_raw, whose scaled K must not be served to that camera as a target.
         self._scaled_K: dict[tuple[str, int, bytes], torch.Tensor] = {}
+        self._disparity_offsets: dict[str, float] = {}
         self._gt_file = None  # opened lazily per worker process
         self._gt_file_pid = None
 
@@ -452,6 +453,16 @@ class StereoFrameDataset(Dataset):
             self._scaled_K[K_key] = K
         return uint8_to_float(view), K.clone()
 
+    def _disparity_offset(self, folder: str) -> float:
+        """``(cx_right - cx_left) / W`` of a folder's rectified pair: 0 for KITTI (both views share one K), the
+        calibration's ``doffs`` / width for a stereo folder. A fraction of width is the same at the training size,
+        and mirroring or swapping the views leaves it as it is (the difference of the two mirrored cx is the same)."""
+        if folder not in self._disparity_offsets:
+            (width, _), _ = self.layout.image_size(folder, 2)
+            cx_left, cx_right = self.layout.intrinsics(folder, 2)[0, 2], self.layout.intrinsics(folder, 3)[0, 2]
+            self._disparity_offsets[folder] = float(cx_right - cx_left) / width
+        return self._disparity_offsets[folder]
+
     def _gt_depth(self, sample: _Sample) -> np.ndarray:
         entry = sample.entry
         if self.gt_npz is not None:
@@ -478,6 +489,7 @@ class StereoFrameDataset(Dataset):
             "stereo": stereo,
             "K": K,
             "baseline": torch.tensor(self.layout.baseline(folder), dtype=torch.float32),
+            "disparity_offset": torch.tensor(self._disparity_offset(folder), dtype=torch.float32),
         }
         if sample.context_frames:
             out["context"] = torch.stack([self._load_view(folder, camera, f, K_raw)[0] for f in sample.context_frames])

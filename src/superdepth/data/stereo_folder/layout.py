@@ -76,6 +76,10 @@ class StereoCalibration:
     gt: str = "depth"
     gt_scale: float = 256.0
 
+    def disparity_offset(self, width: int) -> float:
+        """``doffs`` as a fraction of the image width (the stated width, else ``width``, the images' own)."""
+        return self.doffs / (self.size[0] if self.size is not None else width)
+
     def K_at(self, width: int, height: int) -> np.ndarray:
         """``K`` for the images resized to ``width`` x ``height`` (``K`` itself where the file states no size)."""
         if self.size is None or self.size == (width, height):
@@ -293,8 +297,13 @@ class StereoFolderLayout:
         return self._calibrations[folder]
 
     def intrinsics(self, folder: str, camera: int) -> np.ndarray:
-        # Rectified: both views share one K.
-        return self.calibration(folder).K.copy()
+        # Rectified: both views share one K, but for the principal point of the right one, doffs px further right
+        # (Middlebury's cx1 - cx0; 0 unless the file says otherwise).
+        calibration = self.calibration(folder)
+        K = calibration.K.copy()
+        if camera == 3:
+            K[0, 2] += calibration.doffs
+        return K
 
     def image_size(self, folder: str, camera: int) -> tuple[tuple[int, int], str]:
         if folder not in self._sizes:
