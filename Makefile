@@ -66,9 +66,12 @@ test-compile: $(STAMP)
 train: $(STAMP)
 	$(PY) -m superdepth.train experiment=quick $(ARGS)
 
-# The tables of results/ are replaced only by a run of the default setting (no ARGS) or with PUBLISH=--publish;
-# a smoke run (ARGS="trainer.max_steps=5 ...") writes its tables beside the runs, in runs/tables/ (make bench: runs/bench/).
-PUBLISH     ?= $(if $(strip $(ARGS)),,--publish)
+# The tables of results/ are replaced only by a run of the default setting or with PUBLISH=--publish: any ARGS or any
+# of DATA / RES / RESOLUTIONS / TRAINER / STEREO_DATA / POSE_DATA (another setting, or a smoke run such as
+# ARGS="trainer.max_steps=5 ...") writes its tables beside the runs, in runs/tables/ (make bench: runs/bench/).
+# SEEDS (with RESTORE=1: seeds added to the published records) and RESTORE keep the setting, so they publish.
+SETTING      = $(strip $(ARGS)$(DATA)$(RES)$(RESOLUTIONS)$(TRAINER)$(STEREO_DATA)$(POSE_DATA))
+PUBLISH     ?= $(if $(SETTING),,--publish)
 
 # Training / inference throughput per up-sampler, resolution, precision, memory format -> results/bench.{json,md}
 bench: $(STAMP)
@@ -92,17 +95,19 @@ POSE_DATA   ?=
 # RESTORE=1: first restore the published table's run records (results/<table>_runs/) where runs/tables/ lacks
 # the runs, so that e.g. SEEDS="0 1" trains only seed 1 on a machine that never held seed 0's runs.
 RESTORE     ?=
+# ARGS go first on the drivers' command lines: --seeds (one or more integers) and --restore-runs (an optional
+# folder) would take overrides that follow them as their own values.
 TABLE_FLAGS  = $(if $(DATA),--data $(DATA)) $(if $(TRAINER),--trainer $(TRAINER)) $(PUBLISH) $(if $(RESTORE),--restore-runs)
 
 ablation-table: $(STAMP)
-	$(PY) experiments/ablation_table.py $(TABLE_FLAGS) $(if $(RES),--resolution $(RES)) $(if $(SEEDS),--seeds $(SEEDS)) $(ARGS)
+	$(PY) experiments/ablation_table.py $(ARGS) $(TABLE_FLAGS) $(if $(RES),--resolution $(RES)) $(if $(SEEDS),--seeds $(SEEDS))
 
 resolution-sweep: $(STAMP)
-	$(PY) experiments/resolution_sweep.py $(TABLE_FLAGS) $(if $(RESOLUTIONS),--resolutions "$(RESOLUTIONS)") $(if $(SEEDS),--seeds $(SEEDS)) $(ARGS)
+	$(PY) experiments/resolution_sweep.py $(ARGS) $(TABLE_FLAGS) $(if $(RESOLUTIONS),--resolutions "$(RESOLUTIONS)") $(if $(SEEDS),--seeds $(SEEDS))
 
 odometry-table: $(STAMP)
-	$(PY) experiments/odometry_table.py $(TABLE_FLAGS) $(if $(STEREO_DATA),--stereo-data $(STEREO_DATA)) \
-		$(if $(POSE_DATA),--pose-data $(POSE_DATA)) $(if $(RES),--resolution $(RES)) $(if $(SEEDS),--seeds $(SEEDS)) $(ARGS)
+	$(PY) experiments/odometry_table.py $(ARGS) $(TABLE_FLAGS) $(if $(STEREO_DATA),--stereo-data $(STEREO_DATA)) \
+		$(if $(POSE_DATA),--pose-data $(POSE_DATA)) $(if $(RES),--resolution $(RES)) $(if $(SEEDS),--seeds $(SEEDS))
 
 clean-venv:
 	rm -rf $(VENV)

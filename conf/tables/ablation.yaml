@@ -7,6 +7,10 @@ resolution: 256x96
 trainer: cpu
 # auto | cpu | paper (conf/tables/schedules.yaml)
 schedule: auto
+# Every variant once per seed (seed=S; a fine-tune starts from its base variant's run of the same seed); the table
+# shows mean ± std. The published table's seeds; --seeds / SEEDS="0 1" replace the list, [] trains once with the
+# experiment's own seed.
+seeds: [0, 1, 2]
 # Runs are folders <runs_dir>/<experiment>-<hash of its overrides>, shared with the other table drivers.
 runs_dir: runs/tables
 # The published tables (written with --publish; make publishes the default setting only). Without --publish the

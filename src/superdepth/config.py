@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from superdepth.checks import check_size_multiple
 from superdepth.errors import ConfigError
@@ -95,6 +95,30 @@ def _check_value(cfg: DictConfig, key: str, is_valid: Any, expected: str) -> Non
     value = OmegaConf.select(cfg, key, default=missing)
     if value is not missing and not is_valid(value):
         raise ConfigError(f"{key}={value!r}: must be {expected}")
+
+
+def per_process_batch_size(batch_size: int, world_size: int) -> int:
+    """The training batch of each of ``world_size`` processes: ``batch_size`` (``data.batch_size``, the total)
+    divided evenly; ``ConfigError`` naming the keys where it does not divide."""
+    if world_size < 1 or batch_size % world_size:
+        raise ConfigError(
+            f"data.batch_size={batch_size} is the total training batch and must divide evenly over the "
+            f"{world_size} processes (trainer.devices x trainer.num_nodes); choose a multiple of {world_size} "
+            "or fewer devices"
+        )
+    return batch_size // world_size
+
+
+def configured_world_size(cfg: DictConfig) -> int | None:
+    """``trainer.devices x trainer.num_nodes`` where the config fixes them (an int or a list of devices); ``None``
+    where Lightning decides at start-up (``auto``, ``-1``)."""
+    devices = OmegaConf.select(cfg, "trainer.devices", default=1)
+    nodes = OmegaConf.select(cfg, "trainer.num_nodes", default=1)
+    if isinstance(devices, (list, ListConfig)):
+        devices = len(devices)
+    if not _is_positive_int(devices) or not _is_positive_int(nodes):
+        return None
+    return int(devices) * int(nodes)
 
 
 def check_train_config(cfg: DictConfig) -> None:

@@ -7,6 +7,7 @@ training step per run: the numbers are meaningless, the files, rows, reuse and b
 from __future__ import annotations
 
 import json
+import shlex
 import shutil
 import subprocess
 from pathlib import Path
@@ -14,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from superdepth.tables import ablation, odometry_table, resolution_sweep
+from superdepth.tables import driver as driver_module
 from superdepth.tables.driver import merge_overrides, override_key, schedule_overrides
 from superdepth.tables.formatting import Column, best_rows, latex_table, markdown_table
 from superdepth.tables.runs import RunFailedError, portable_path, run_dir_for, run_key, train_or_reuse
@@ -115,25 +117,25 @@ def test_a_finished_run_is_reused_and_an_unfinished_one_resumed(tmp_path, monkey
     fake = FakeTraining()
     monkeypatch.setattr(subprocess, "run", fake)
     run_dir = tmp_path / "run"
-    assert train_or_reuse(run_dir, ["a=1"], runtime=["progress_bar=false"]) == {"checkpoint": "x.ckpt"}
+    assert train_or_reuse(run_dir, ["seed=1"], runtime=["progress_bar=false"]) == {"checkpoint": "x.ckpt"}
     assert "ckpt_path=last" not in fake.commands[0] and "progress_bar=false" in fake.commands[0]
-    assert train_or_reuse(run_dir, ["a=1"]) == {"checkpoint": "x.ckpt"}
+    assert train_or_reuse(run_dir, ["seed=1"]) == {"checkpoint": "x.ckpt"}
     assert len(fake.commands) == 1  # reused, not retrained
     (run_dir / "metrics.json").unlink()
     (run_dir / "checkpoints").mkdir()
     (run_dir / "checkpoints" / "last.ckpt").write_bytes(b"")
-    train_or_reuse(run_dir, ["a=1"])
+    train_or_reuse(run_dir, ["seed=1"])
     assert fake.commands[-1][-1] == "ckpt_path=last"
 
 
 def test_a_folder_of_another_run_or_a_failed_training_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setattr(subprocess, "run", FakeTraining())
-    train_or_reuse(tmp_path / "run", ["a=1"])
+    train_or_reuse(tmp_path / "run", ["seed=1"])
     with pytest.raises(RunFailedError, match=r"holds a different run"):
-        train_or_reuse(tmp_path / "run", ["a=2"])
+        train_or_reuse(tmp_path / "run", ["seed=2"])
     monkeypatch.setattr(subprocess, "run", FakeTraining(returncode=3))
     with pytest.raises(RunFailedError, match=r"exited with status 3 in .*failed.*resume"):
-        train_or_reuse(tmp_path / "failed", ["a=1"])
+        train_or_reuse(tmp_path / "failed", ["seed=1"])
 
 
 # The real drivers end to end.
@@ -154,7 +156,9 @@ def tiny_run_overrides(tmp_path_factory) -> list[str]:
 def tiny_ablation(tmp_path_factory, tiny_run_overrides) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("ablation")
     runs, output = root / "runs", root / "results" / "ablation"
-    status = ablation.main(["--runs-dir", str(runs), "--output", str(output), "--no-progress", *tiny_run_overrides])
+    status = ablation.main(
+        ["--seeds", "0", "--runs-dir", str(runs), "--output", str(output), "--no-progress", *tiny_run_overrides]
+    )
     assert status == 0
     return runs, output
 
@@ -209,7 +213,12 @@ def test_a_second_ablation_reuses_every_run(tiny_ablation, tiny_run_overrides, m
     before = {p: p.stat().st_mtime_ns for p in runs.glob("*/metrics.json")}
     trained = []
     monkeypatch.setattr(subprocess, "run", lambda command, **kw: trained.append(command))
-    assert ablation.main(["--runs-dir", str(runs), "--output", str(output), "--no-progress", *tiny_run_overrides]) == 0
+    assert (
+        ablation.main(
+            ["--seeds", "0", "--runs-dir", str(runs), "--output", str(output), "--no-progress", *tiny_run_overrides]
+        )
+        == 0
+    )
     assert trained == [] and {p: p.stat().st_mtime_ns for p in runs.glob("*/metrics.json")} == before
 
 
@@ -252,10 +261,12 @@ def test_without_publish_the_tables_go_beside_the_runs_and_results_is_untouched(
     runs, _ = tiny_ablation
     monkeypatch.chdir(tmp_path)  # the table config's output, results/ablation, is relative to the working folder
     monkeypatch.setattr(subprocess, "run", lambda command, **kw: pytest.fail(f"trained: {command}"))  # all reused
-    assert ablation.main(["--runs-dir", str(runs), "--no-progress", *tiny_run_overrides]) == 0
+    assert ablation.main(["--seeds", "0", "--runs-dir", str(runs), "--no-progress", *tiny_run_overrides]) == 0
     assert not (tmp_path / "results").exists()
     assert (runs / "ablation.md").is_file() and (runs / "ablation.json").is_file()
-    assert ablation.main(["--runs-dir", str(runs), "--no-progress", "--publish", *tiny_run_overrides]) == 0
+    assert (
+        ablation.main(["--seeds", "0", "--runs-dir", str(runs), "--no-progress", "--publish", *tiny_run_overrides]) == 0
+    )
     published = json.loads((tmp_path / "results" / "ablation.json").read_text())
     assert published["rows"] == json.loads((runs / "ablation.json").read_text())["rows"]
     # Publishing records every run of the table beside it; a draft records none.
@@ -272,7 +283,7 @@ def test_a_table_rebuilt_from_its_run_records_alone_trains_nothing_and_says_wher
     runs, _ = tiny_ablation
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(subprocess, "run", lambda command, **kw: pytest.fail(f"trained: {command}"))
-    argv = ["--runs-dir", str(runs), "--no-progress", "--publish", *tiny_run_overrides]
+    argv = ["--seeds", "0", "--runs-dir", str(runs), "--no-progress", "--publish", *tiny_run_overrides]
     assert ablation.main(argv) == 0
     first = json.loads((tmp_path / "results" / "ablation.json").read_text())
     curves = (tmp_path / "results" / "ablation_curves.json").read_text()
@@ -292,7 +303,9 @@ def test_a_table_rebuilt_from_its_run_records_alone_trains_nothing_and_says_wher
     assert (tmp_path / "results" / "ablation_curves.json").read_text() == curves  # from the records' scalars
     text = (tmp_path / "results" / "ablation.md").read_text()
     row = first["rows"][0]
-    assert f"Training ({row['host']['cpu']}, {row['host']['cores']} cores, precision {row['precision']}): " in text
+    assert (
+        f"Training, seed 0 ({row['host']['cpu']}, {row['host']['cores']} cores, precision {row['precision']}): " in text
+    )
 
 
 @pytest.mark.parametrize(
@@ -306,6 +319,13 @@ def test_a_table_rebuilt_from_its_run_records_alone_trains_nothing_and_says_wher
         (["odometry-table", "ARGS=trainer.max_steps=5", "PUBLISH=--publish"], True),
         (["bench"], True),
         (["bench", "ARGS=--steps 1 --resolutions 128x64"], False),
+        # Another setting without ARGS is not the published one either.
+        (["ablation-table", "RES=128x64"], False),
+        (["ablation-table", "TRAINER=gpu"], False),
+        (["ablation-table", "DATA=kitti_eigen"], False),
+        (["resolution-sweep", "RESOLUTIONS=128x32"], False),
+        (["odometry-table", "RES=128x64"], False),
+        (["odometry-table", "POSE_DATA=kitti_odometry"], False),
     ],
 )
 def test_the_makefile_publishes_the_default_tables_only(make_arguments, publishes):
@@ -318,10 +338,48 @@ def test_the_makefile_publishes_the_default_tables_only(make_arguments, publishe
     assert ("--restore-runs" in driver[0].split()) == ("RESTORE=1" in make_arguments), printed
 
 
+class _Parsed(Exception):
+    """Raised by a stand-in right after a driver has parsed its command line."""
+
+
+@pytest.mark.parametrize("table", ["ablation-table", "resolution-sweep", "odometry-table"])
+def test_the_makefile_keeps_overrides_out_of_the_seeds_and_records_options(table, monkeypatch):
+    # --seeds takes one or more integers and --restore-runs an optional folder: an override after either would be
+    # read as its value ("--seeds: invalid int value: 'trainer.max_steps=5'").
+    printed = subprocess.run(
+        ["make", "-n", "-C", str(REPO_ROOT), table, "SEEDS=0 1", "RESTORE=1", "ARGS=trainer.max_steps=5"],
+        capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    driver = printed.replace("\\\n", " ")  # make -n keeps a recipe's continued lines
+    driver = next(line for line in driver.splitlines() if "experiments/" in line)
+    parsed = []
+
+    def stop_after_parsing(table, args, keys):
+        parsed.append(args)
+        raise _Parsed
+
+    monkeypatch.setattr(driver_module, "load_table_config", stop_after_parsing)
+    main = {"ablation-table": ablation, "resolution-sweep": resolution_sweep, "odometry-table": odometry_table}[table]
+    with pytest.raises(_Parsed):
+        main.main(shlex.split(driver)[2:])
+    args = parsed[0]
+    assert args.seeds == [0, 1] and args.restore_runs == "" and args.overrides == ["trainer.max_steps=5"]
+
+
 def test_a_failing_run_stops_the_driver_with_status_1_and_names_the_run(tmp_path, caplog):
-    # An unknown resolution group fails in the training subprocess, before any data is read.
+    # A KITTI root that does not exist composes, and fails in the training subprocess when the data is read.
     status = resolution_sweep.main(
-        ["--runs-dir", str(tmp_path), "--output", str(tmp_path / "s"), "--resolutions", "100x32", "--no-progress"]
+        [
+            "--runs-dir",
+            str(tmp_path),
+            "--output",
+            str(tmp_path / "s"),
+            "--resolutions",
+            "128x32",
+            "--no-progress",
+            "data=kitti_eigen",
+            f"data.root={tmp_path / 'no_kitti'}",
+        ]  # fmt: skip
     )
     assert status == 1
     assert "exited with status 1" in caplog.text and str(tmp_path) in caplog.text
@@ -472,3 +530,19 @@ def test_each_fine_tune_trains_right_after_its_base_and_the_table_keeps_the_conf
     commands = [line for line in capsys.readouterr().out.splitlines() if "superdepth.train" in line]
     experiments = [next(w for w in line.split() if w.startswith("experiment=")) for line in commands]
     assert experiments == [f"experiment=paper_{k}" for k in ("godard_fullres", "baseline", "fa", "sp", "sp_fa")]
+
+
+def test_a_run_whose_config_is_refused_stops_the_driver_before_anything_trains(tmp_path, caplog, monkeypatch):
+    trained = []
+    monkeypatch.setattr(subprocess, "run", lambda *a, **k: trained.append(a) or pytest.fail("a run was started"))
+    # The paper's 8 GPUs cannot split the FA fine-tunes' total batch of 2: refused before Godard and Ours train.
+    status = ablation.main(["--runs-dir", str(tmp_path / "runs"), "--no-progress", "--trainer", "ddp_8xv100"])
+    assert status == 2 and not trained and not (tmp_path / "runs").exists()
+    assert "paper_fa-" in caplog.text and "data.batch_size=2 is the total training batch" in caplog.text
+    caplog.clear()
+    # A misspelt key: one line naming the run and the key, no run folder left behind.
+    status = resolution_sweep.main(["--runs-dir", str(tmp_path / "runs"), "--no-progress", "trainer.max_step=5"])
+    assert status == 2 and not trained and not (tmp_path / "runs").exists()
+    assert "Could not override 'trainer.max_step'" in caplog.text
+    status = resolution_sweep.main(["--runs-dir", str(tmp_path / "runs"), "--no-progress", "--resolutions", "100x32"])
+    assert status == 2 and "Could not find 'resolution/100x32'" in caplog.text

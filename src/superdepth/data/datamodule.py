@@ -53,6 +53,7 @@ from lightning.pytorch import LightningDataModule
 from torch.utils.data import DataLoader, Dataset
 from torch.utils.data._utils.collate import default_collate
 
+from superdepth.config import per_process_batch_size
 from superdepth.data.kitti.frames import FLIP_MODES, README_HINT, StereoFrameDataset
 from superdepth.data.kitti.odometry import KittiOdometryDataset
 from superdepth.data.kitti.raw import KittiRawDataset, require_root
@@ -417,13 +418,7 @@ class KittiDataModule(LightningDataModule):
 
     def per_process_batch_size(self, world_size: int) -> int:
         """The training batch of each of ``world_size`` processes: ``batch_size`` (the total) divided evenly."""
-        if world_size < 1 or self.batch_size % world_size:
-            raise ConfigError(
-                f"data.batch_size={self.batch_size} is the total training batch and must divide evenly over the "
-                f"{world_size} processes (trainer.devices x trainer.num_nodes); choose a multiple of {world_size} "
-                "or fewer devices"
-            )
-        return self.batch_size // world_size
+        return per_process_batch_size(self.batch_size, world_size)
 
     def _loader(self, stage: str, shuffle: bool) -> DataLoader:
         if stage not in self.datasets:

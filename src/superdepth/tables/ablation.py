@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import shlex
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict
 from typing import Any
@@ -26,7 +27,15 @@ from superdepth.tables.formatting import DEPTH_COLUMNS, Column, aggregate_seeds,
 from superdepth.tables.learning_curves import plot_learning_curves
 from superdepth.tables.paper_comparison import check_paper_numbers, compare_orderings, comparison_markdown
 from superdepth.tables.run_records import save_run_record
-from superdepth.tables.runs import evaluate_run, portable_path, run_dir_for, run_record, train_or_reuse
+from superdepth.tables.runs import (
+    check_run_config,
+    evaluate_run,
+    portable_path,
+    run_dir_for,
+    run_record,
+    train_command,
+    train_or_reuse,
+)
 
 __all__ = ["ABLATION_COLUMNS", "ablation_runs", "main", "training_notes", "training_order", "write_ablation_table"]
 
@@ -81,7 +90,8 @@ def _ablation_runs_of_seed(
         run_dir = run_dir_for(cfg.runs_dir, str(variant.experiment), overrides)
         log.info("[%d/%d] %s: %s", number, len(variants), variant.label, run_dir)
         if dry_run and _parent_missing(variant, finished):
-            print(" ".join(["python -m superdepth.train", *overrides]))
+            check_run_config(run_dir, overrides)
+            print(shlex.join(train_command(run_dir, overrides, runtime=runtime)))
             finished[variant.key] = None
             continue
         metrics = train_or_reuse(run_dir, overrides, dry_run=dry_run, runtime=runtime)

@@ -4,6 +4,8 @@ training schedule, extra Hydra overrides, dry runs."""
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import logging
 import sys
 import time
@@ -14,8 +16,9 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from superdepth.config import CONF_DIR
+from superdepth.errors import USAGE_EXIT_CODE, SuperDepthError
 from superdepth.tables.run_records import records_dir_for, restore_run_records
-from superdepth.tables.runs import RunFailedError
+from superdepth.tables.runs import RunFailedError, override_key
 
 __all__ = [
     "add_common_arguments",
@@ -91,12 +94,6 @@ def load_table_config(name: str, args: argparse.Namespace, keys: Sequence[str]) 
 def group_overrides(experiment: str, data: str, resolution: str, trainer: str) -> list[str]:
     """The config-group choices every driver's run starts from."""
     return [f"experiment={experiment}", f"data={data}", f"resolution={resolution}", f"trainer={trainer}"]
-
-
-def override_key(override: str) -> str:
-    """The config key an override sets: ``trainer.max_steps=5`` -> ``trainer.max_steps``, ``+a.b=1`` -> ``a.b``."""
-    key = override.split("=", 1)[0]
-    return key.lstrip("+~").removeprefix("override ").strip()
 
 
 def merge_overrides(*lists: Sequence[str]) -> list[str]:
@@ -177,7 +174,19 @@ def run_driver(
             restored = restore_run_records(records, cfg.runs_dir)
             log.info("restored %d run(s) from %s into %s", len(restored), records, cfg.runs_dir)
         overrides = apply_eval_overrides(cfg, args.overrides)
+        if not args.dry_run:
+            # A dry pass first, quiet: it composes and checks every run's config (a misspelt key, a total batch that
+            # 8 GPUs do not divide), so such a run is refused before the first of the others trains for hours.
+            logging.disable(logging.INFO)
+            try:
+                with contextlib.redirect_stdout(io.StringIO()):
+                    build(cfg, overrides, dry_run=True, progress=False)
+            finally:
+                logging.disable(logging.NOTSET)
         result = build(cfg, overrides, dry_run=args.dry_run, progress=not args.no_progress)
+    except SuperDepthError as error:  # bad input (a key, a file, a checkpoint): one line, the usage status
+        log.error("%s: %s", script, error)
+        return USAGE_EXIT_CODE
     except (RunFailedError, ValueError, FileNotFoundError) as error:
         log.error("%s: %s", script, error)
         return 1

@@ -51,6 +51,7 @@ from superdepth.tables.driver import (
 )
 from superdepth.tables.formatting import Column, aggregate_seeds, latex_table, markdown_table
 from superdepth.tables.runs import (
+    check_run_config,
     evaluate_run,
     evaluation_dir,
     evaluation_overrides,
@@ -288,6 +289,7 @@ def _odometry_runs_of_seed(
     if dry_run and stereo_metrics is None:
         log.info("[2/3] pose stage (data=%s; its folder is named once the stereo run has its checkpoint)", pose_data)
         pose_dir = Path("<pose run dir>")
+        check_run_config(pose_dir, pose)
         print(shlex.join(train_command(pose_dir, pose, runtime=runtime)))
         pose_metrics = None
     else:

@@ -26,15 +26,18 @@ from typing import Any
 
 from hydra import compose, initialize_config_dir
 
-from superdepth.config import CONF_DIR
+from superdepth.config import CONF_DIR, check_train_config, configured_world_size, per_process_batch_size
+from superdepth.errors import ConfigError
 from superdepth.run_folder import LAST_NAME, PREVIOUS_NAME
 
 __all__ = [
     "RUN_SPEC_FILE",
     "RunFailedError",
+    "check_run_config",
     "evaluate_run",
     "evaluation_dir",
     "evaluation_overrides",
+    "override_key",
     "portable_path",
     "run_record",
     "run_dir_for",
@@ -113,6 +116,7 @@ def train_or_reuse(
     if metrics_path.is_file():
         log.info("reusing the finished run %s", run_dir)
         return _read_json(metrics_path)
+    check_run_config(run_dir, overrides)
     # last-previous.ckpt alone: a kill between the two renames of a checkpoint write (superdepth.checkpoint_io).
     resume = any((run_dir / "checkpoints" / name).is_file() for name in (LAST_NAME, PREVIOUS_NAME))
     command = train_command(run_dir, overrides, resume=resume, runtime=runtime)
@@ -131,6 +135,34 @@ def train_or_reuse(
             "Run the same driver command again to resume it from its last checkpoint."
         )
     return _read_json(metrics_path)
+
+
+def check_run_config(run_dir: str | Path, overrides: Sequence[str]) -> None:
+    """Compose the training config of a run's ``overrides`` here and make the checks that training makes before it
+    reads any data (:func:`~superdepth.config.check_train_config`, the total batch over the configured
+    processes): a misspelt key or group, or a batch that the processes do not divide, is one ``ConfigError``
+    naming the run before a training process starts or its folder is made (the dry run makes them too).
+    A dry run's placeholder ``init_from=<best checkpoint of ...>`` is left out: that run's checkpoint is unknown."""
+    kept = [o for o in overrides if not (override_key(o) == "init_from" and o.partition("=")[2].startswith("<"))]
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = compose("train", overrides=kept)
+    except Exception as error:  # Hydra's composition and override-grammar errors: the user's overrides
+        detail = "; ".join(line.strip() for line in str(error).splitlines() if line.strip())
+        raise ConfigError(f"{run_dir}: its training config does not compose ({detail})") from None
+    try:
+        check_train_config(cfg)
+        world_size = configured_world_size(cfg)
+        if world_size is not None:
+            per_process_batch_size(int(cfg.data.batch_size), world_size)
+    except ConfigError as error:
+        raise ConfigError(f"{run_dir}: {error}") from None
+
+
+def override_key(override: str) -> str:
+    """The config key an override sets: ``trainer.max_steps=5`` -> ``trainer.max_steps``, ``+a.b=1`` -> ``a.b``."""
+    key = override.split("=", 1)[0]
+    return key.lstrip("+~").removeprefix("override ").strip()
 
 
 def _check_init_checkpoint(run_dir: Path, overrides: Sequence[str]) -> None:
