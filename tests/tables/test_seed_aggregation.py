@@ -189,6 +189,11 @@ def test_odometry_rows_over_seeds_are_means_with_spreads(monkeypatch):
     assert by_sequence["13"]["ate"] == pytest.approx(22.0) and by_sequence["13"]["cv_t_rel_std"] == 0.0  # same values
     assert by_sequence["13"]["snippet_ate"] == pytest.approx(0.11) and by_sequence["13"]["cv_snippet_ate"] == 0.5
     assert by_sequence["13"]["seeds"] == [0, 1]
+    # Printed as mean ± std (the table's note says so), the constant-velocity columns as their one value.
+    table = markdown_table(odometry_table.ODOMETRY_COLUMNS, result["rows"])
+    row_13 = next(line for line in table.splitlines() if line.startswith("| 13 "))
+    assert "| 11.00 ± 1.41 |" in row_13 and "| 22.00 ± 2.83 |" in row_13 and "| 0.110 ± 0.014 |" in row_13
+    assert "| 50.00 |" in row_13 and "50.00 ±" not in row_13
 
 
 def test_the_training_notes_name_the_machine_and_precision_of_each_seed():

@@ -31,13 +31,15 @@ __all__ = [
 @dataclass(frozen=True)
 class Column:
     """One table column: ``key`` into each row, ``header`` for markdown and ``latex`` for LaTeX (defaults
-    to ``header``), ``fmt`` for numbers, ``better`` in ``{"lower", "higher", None}``."""
+    to ``header``), ``fmt`` for numbers, ``better`` in ``{"lower", "higher", None}``; ``spread``: print
+    ``mean ± std`` where a row holds ``<key>_std`` (default: the ranked columns, those with ``better``)."""
 
     key: str
     header: str
     latex: str | None = None
     fmt: str = "{:.3f}"
     better: str | None = None
+    spread: bool | None = None
 
     def __post_init__(self) -> None:
         if self.better not in ("lower", "higher", None):
@@ -54,7 +56,8 @@ class Column:
         """The row's value as printed: ``mean ± std`` where the row holds a spread over seeds."""
         text = self.format(row[self.key])
         spread = row.get(f"{self.key}_std")
-        if self.better is not None and spread is not None and text != "-":
+        shows_spread = self.better is not None if self.spread is None else self.spread
+        if shows_spread and spread is not None and text != "-":
             return f"{text} {plus_minus} {self.format(spread)}"
         return text
 

@@ -74,16 +74,16 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-# One method per table, so nothing is ranked (the paper bolds the best of several methods); the
-# constant-velocity baseline's columns (``cv_*``) follow the model's.
+# One method per table, so nothing is ranked (the paper bolds the best of several methods); the model's columns
+# print mean ± std over seeds, the constant-velocity baseline's (``cv_*``, the same motion for every seed) follow.
 ODOMETRY_COLUMNS = (
     Column("sequence", "Seq"),
     Column("role", "Split"),
     Column("length_m", "Length (m)", fmt="{:.0f}"),
-    Column("t_rel", "t_rel (%)", r"t$_{rel}$ (\%)", fmt="{:.2f}"),
-    Column("r_rel", "r_rel (°/100 m)", r"r$_{rel}$ ($^\circ$/100m)", fmt="{:.2f}"),
-    Column("ate", "ATE (m)", fmt="{:.2f}"),
-    Column("snippet_ate", "Snippet ATE (m)", fmt="{:.3f}"),
+    Column("t_rel", "t_rel (%)", r"t$_{rel}$ (\%)", fmt="{:.2f}", spread=True),
+    Column("r_rel", "r_rel (°/100 m)", r"r$_{rel}$ ($^\circ$/100m)", fmt="{:.2f}", spread=True),
+    Column("ate", "ATE (m)", fmt="{:.2f}", spread=True),
+    Column("snippet_ate", "Snippet ATE (m)", fmt="{:.3f}", spread=True),
     Column("cv_t_rel", "Const. vel. t_rel (%)", r"CV t$_{rel}$ (\%)", fmt="{:.2f}"),
     Column("cv_r_rel", "Const. vel. r_rel (°/100 m)", r"CV r$_{rel}$ ($^\circ$/100m)", fmt="{:.2f}"),
     Column("cv_ate", "Const. vel. ATE (m)", "CV ATE (m)", fmt="{:.2f}"),
