@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -17,8 +18,10 @@ import pytest
 import torch
 from hydra.errors import MissingConfigException
 
+import superdepth
 from superdepth.checkpoint import load_checkpoint, load_module
 from superdepth.precision import auto_cpu_precision
+from superdepth.provenance import code_identity
 from superdepth.system import NonFiniteLossError
 
 from helpers.runs import compose_train, write_tampered_checkpoint
@@ -165,6 +168,9 @@ def test_fit_writes_checkpoints_metrics_and_a_loadable_checkpoint(cache, tmp_pat
     assert metrics["constant_depth_baseline"]["abs_rel"] > 0
     assert metrics["config"]["resolution"] == "128x64"
     assert metrics["train_batch"] == {"total": 2, "per_process": 2, "processes": 1}
+    # Which code made it and when: this checkout's commit (git describe, -dirty with local changes), a UTC time.
+    assert metrics["code"] == code_identity() and metrics["code"]["version"] == superdepth.__version__
+    assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", metrics["finished_at"])
     # trainer=cpu asks for precision=auto; what the run records is the precision it trained with.
     assert metrics["config"]["precision"] == auto_cpu_precision()[0]
     assert (run_dir / "checkpoints" / "last.ckpt").is_file()

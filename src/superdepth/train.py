@@ -56,6 +56,7 @@ from superdepth.errors import ConfigError
 from superdepth.host import host_summary
 from superdepth.host_malloc import tune_from_config
 from superdepth.precision import resolve_trainer_precision
+from superdepth.provenance import code_identity, utc_timestamp
 from superdepth.report import constant_depth_baseline, print_run_summary
 from superdepth.run_folder import check_fresh_run_folder, hold_run_folder, is_global_rank_zero, requeued_resume
 
@@ -218,6 +219,9 @@ def _fit_and_test(cfg: DictConfig, run_dir: Path, ckpt_path: Any) -> dict[str, A
         "wall_time_s": round(clock.elapsed_s(), 1),
         "wall_time_before_resume_s": round(clock.carried_s, 1),
         "host": host_summary(),
+        # The code and the time that made these numbers: a run folder is reused on its overrides alone.
+        "code": code_identity(),
+        "finished_at": utc_timestamp(),
         "config": config_summary(cfg),
     }
     if trainer.is_global_zero:

@@ -216,3 +216,14 @@ def test_the_training_notes_name_the_machine_and_precision_of_each_seed():
     assert gpu == [
         "Training, seed 0 (NVIDIA H100 (Xeon, 2 cores), precision bf16-mixed): Ours-SP 792 steps in 10.0 min."
     ]
+    # The code and the day a run finished, where its metrics.json recorded them; runs of two commits get two lines.
+    coded = [
+        {**runs[0], "code": {"version": "0.1.0", "commit": "de1f75b88a15"}, "finished_at": "2026-12-22T15:49:04Z"},
+        {**runs[0], "key": "fa", "method": "Ours-FA", "code": {"version": "0.1.0", "commit": "af873a0c1d2e-dirty"}},
+    ]
+    assert ablation.training_notes(aggregate_seeds(coded, ["abs_rel"])) == [
+        "Training, seed 0 (Xeon, 2 cores, precision bf16-mixed, code de1f75b88a15, finished 2026-12-22): "
+        "Ours-SP 792 steps in 10.0 min.",
+        "Training, seed 0 (Xeon, 2 cores, precision bf16-mixed, code af873a0c1d2e-dirty): "
+        "Ours-FA 792 steps in 10.0 min.",
+    ]

@@ -303,9 +303,10 @@ def test_a_table_rebuilt_from_its_run_records_alone_trains_nothing_and_says_wher
     assert (tmp_path / "results" / "ablation_curves.json").read_text() == curves  # from the records' scalars
     text = (tmp_path / "results" / "ablation.md").read_text()
     row = first["rows"][0]
-    assert (
-        f"Training, seed 0 ({row['host']['cpu']}, {row['host']['cores']} cores, precision {row['precision']}): " in text
-    )
+    where = f"{row['host']['cpu']}, {row['host']['cores']} cores, precision {row['precision']}"
+    if row["code"]["commit"]:  # a git checkout: its commit, then the day the run finished
+        where += f", code {row['code']['commit']}"
+    assert f"Training, seed 0 ({where}, finished {row['finished_at'][:10]}): " in text
 
 
 @pytest.mark.parametrize(

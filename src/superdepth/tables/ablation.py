@@ -232,7 +232,14 @@ def _machine(run: dict[str, Any]) -> str:
     where = f"{host['cpu']}, {host['cores']} cores" if host else "machine not recorded"
     if host and host.get("cuda"):
         where = f"{host['cuda']} ({where})"
-    return f"{where}, precision {run.get('precision') or 'not recorded'}"
+    what = f"{where}, precision {run.get('precision') or 'not recorded'}"
+    # Runs recorded before metrics.json named their code and date say nothing of them (the published records).
+    commit = (run.get("code") or {}).get("commit")
+    if commit:
+        what += f", code {commit}"
+    if run.get("finished_at"):
+        what += f", finished {str(run['finished_at'])[:10]}"
+    return what
 
 
 def training_notes(rows: Sequence[dict[str, Any]]) -> list[str]:

@@ -174,7 +174,7 @@ def latex_table(
 
 
 # What a seeded row keeps of each of its runs besides seed and run folder: where and how long it trained.
-_MEMBER_FIELDS = ("global_step", "wall_time_s", "host", "precision")
+_MEMBER_FIELDS = ("global_step", "wall_time_s", "host", "precision", "code", "finished_at")
 
 
 def aggregate_seeds(
@@ -185,7 +185,8 @@ def aggregate_seeds(
     Each of ``keys`` becomes the mean over the seeds, with ``<key>_std`` the sample standard deviation (ddof 1;
     ``None`` for one seed, which prints no spread) and ``<key>_per_seed`` the values; ``seeds`` lists the seeds.
     Other fields are taken from the group's first row; ``runs`` lists every member's ``seed`` and ``run_dir`` (and
-    its ``global_step``, ``wall_time_s``, ``host`` and ``precision`` where it has them). A run without a value for
+    its ``global_step``, ``wall_time_s``, ``host``, ``precision``, ``code`` and ``finished_at`` where it has
+    them). A run without a value for
     a key (``None``) makes that mean ``None``.
     """
     groups: dict[Any, list[Mapping[str, Any]]] = {}

@@ -264,8 +264,9 @@ def evaluate_run(
 
 
 def run_record(metrics: Mapping[str, Any]) -> dict[str, Any]:
-    """What a table row keeps of a run's ``metrics.json``: resolution, checkpoint, steps, wall time, and where and
-    in what precision it trained (``None`` for a run recorded before ``metrics.json`` named its machine)."""
+    """What a table row keeps of a run's ``metrics.json``: resolution, checkpoint, steps, wall time, where and in
+    what precision it trained, with which code and when (``None`` for a run recorded before ``metrics.json`` named
+    its machine, its code or its date)."""
     return {
         "resolution": metrics["config"]["resolution"],
         "checkpoint": metrics["checkpoint"],
@@ -273,4 +274,6 @@ def run_record(metrics: Mapping[str, Any]) -> dict[str, Any]:
         "wall_time_s": metrics["wall_time_s"],
         "host": metrics.get("host"),
         "precision": metrics["config"].get("precision"),
+        "code": metrics.get("code"),
+        "finished_at": metrics.get("finished_at"),
     }
