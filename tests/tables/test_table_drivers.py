@@ -278,7 +278,7 @@ def test_without_publish_the_tables_go_beside_the_runs_and_results_is_untouched(
 
 @pytest.mark.slow
 def test_a_table_rebuilt_from_its_run_records_alone_trains_nothing_and_says_where_each_seed_trained(
-    tiny_ablation, tiny_run_overrides, tmp_path, monkeypatch
+    tiny_ablation, tiny_run_overrides, tmp_path, monkeypatch, caplog
 ):
     runs, _ = tiny_ablation
     monkeypatch.chdir(tmp_path)
@@ -294,6 +294,9 @@ def test_a_table_rebuilt_from_its_run_records_alone_trains_nothing_and_says_wher
         assert ablation.main([*argv, "--restore-runs"]) == 0
         again = json.loads((tmp_path / "results" / "ablation.json").read_text())
         assert not list(runs.glob("*/checkpoints"))  # restored from the records, not copied
+        # Another protocol needs the weights, which a record does not keep: one line saying so, no traceback.
+        assert ablation.main([*argv, "eval.max_depth=50"]) == 1
+        assert "restored from a record without checkpoints" in caplog.text
     finally:
         if runs.exists():
             shutil.rmtree(runs)

@@ -254,6 +254,13 @@ def evaluate_run(
         same_protocol = all(previous.get("protocol", {}).get(k) == v for k, v in protocol.items())
         if previous.get("source") == str(checkpoint) and same_protocol and previous.get("overrides", []) == overrides:
             return previous
+    if not Path(checkpoint).is_file():
+        # A run restored from its record keeps its scores, not its weights: only the recorded protocol is answered.
+        raise RunFailedError(
+            f"{run_dir}: no checkpoint {checkpoint} to evaluate under this protocol ({dict(protocol)}); the run was "
+            "restored from a record without checkpoints, or its folder lost them: drop the eval.* overrides to use "
+            "the recorded scores, or remove the run folder to retrain it"
+        )
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("eval", overrides=evaluation_overrides(run_dir, checkpoint, protocol, progress, task, overrides))
     result = _evaluation(task)(cfg)
