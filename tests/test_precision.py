@@ -42,10 +42,22 @@ def test_the_cpu_trainer_asks_for_auto_and_gets_a_lightning_precision():
     assert cfg.trainer.precision == "bf16-mixed"
 
 
-@pytest.mark.parametrize("asked", ["bf16-mixed", "32-true", "16-mixed"])
+@pytest.mark.parametrize("asked", ["bf16-mixed", "32-true"])
 def test_a_named_precision_is_never_changed(asked):
     cfg = compose_train(["trainer=cpu", f"trainer.precision={asked}"])
     assert resolve_trainer_precision(cfg, NO_BF16) == asked and cfg.trainer.precision == asked
+    cfg = compose_train(["trainer=gpu", f"trainer.precision={asked}"])
+    assert resolve_trainer_precision(cfg, NO_BF16) == asked and cfg.trainer.precision == asked
+
+
+def test_float16_on_the_cpu_is_recorded_as_the_bfloat16_that_lightning_runs(caplog):
+    # Lightning swaps 16-mixed for bf16-mixed on the CPU with a warning; the stored config said 16-mixed.
+    cfg = compose_train(["trainer=ddp_8xv100", "trainer.accelerator=cpu", "trainer.devices=2"])
+    assert cfg.trainer.precision == "16-mixed"
+    assert resolve_trainer_precision(cfg, NO_BF16) == "bf16-mixed" and cfg.trainer.precision == "bf16-mixed"
+    assert "trains in bf16-mixed there" in caplog.text
+    cfg = compose_train(["trainer=ddp_8xv100"])  # the V100s: float16 it is
+    assert resolve_trainer_precision(cfg, NO_BF16) == "16-mixed" and cfg.trainer.precision == "16-mixed"
 
 
 def test_auto_on_a_gpu_trainer_is_refused_naming_the_key():

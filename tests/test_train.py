@@ -228,6 +228,29 @@ def test_resume_from_last_continues_at_the_saved_step_with_identical_state(cache
     assert straight["lr_schedulers"] == resumed["lr_schedulers"]
 
 
+def test_last_checkpoint_names_the_best_checkpoint_on_disk_and_a_resume_tests_it(cache, tmp_path, monkeypatch):
+    # Every validation is a new best (val/step, mode=max), so each one deletes the best file before it. last.ckpt
+    # written before ModelCheckpoint had moved on named that deleted file, and a resumed run then tested its last
+    # weights instead of its best, saying nothing.
+    best = [
+        "+callbacks.step_metric._target_=helpers.step_metric.StepAsValidationMetric",
+        "callbacks.model_checkpoint.monitor=val/step",
+        "callbacks.model_checkpoint.mode=max",
+        "+trainer.limit_train_batches=2",
+        "trainer.max_steps=-1",
+    ]
+    run_dir = tmp_path / "run"
+    first = _run(cache, run_dir, "trainer.max_epochs=2", *best)
+    assert Path(first["checkpoint"]).name == "best-001-000004.ckpt"
+    saved = torch.load(run_dir / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)
+    (state,) = [v for k, v in saved["callbacks"].items() if k.startswith("ModelCheckpoint")]
+    assert Path(state["best_model_path"]).name == "best-001-000004.ckpt" and Path(state["best_model_path"]).is_file()
+    monkeypatch.setenv("SUPERDEPTH_TRUSTED_TARGETS", "helpers.step_metric.StepAsValidationMetric")  # its stored config
+    resumed = _run(cache, run_dir, "trainer.max_epochs=3", "ckpt_path=last", *best)
+    assert Path(resumed["checkpoint"]).name == "best-002-000006.ckpt"
+    assert sorted(p.name for p in (run_dir / "checkpoints").glob("best-*.ckpt")) == ["best-002-000006.ckpt"]
+
+
 def test_resume_without_a_checkpoint_names_the_missing_file(cache, tmp_path):
     from superdepth.checkpoint import CheckpointError
 
@@ -251,6 +274,16 @@ def test_multirun_over_two_upsamplers_writes_two_run_dirs(cache, tmp_path):
     assert len(metrics) == 2
     choices = {json.loads(m.read_text())["config"]["choices"]["upsampler"] for m in metrics}
     assert choices == {"resize_conv", "subpixel"}
+
+
+def test_a_refused_point_of_a_multirun_leaves_the_other_points_running(cache, tmp_path):
+    # trainer.max_steps=0 is refused before any data is read; until 2026-12-22 that refusal (a SystemExit) ended
+    # the whole sweep, so the points after it never ran.
+    result = _cli(cache, "-m", "trainer.max_steps=0,1", f"hydra.sweep.dir={tmp_path}")
+    assert result.returncode != 0  # Hydra fails the sweep at its end
+    assert "superdepth-train: error: trainer.max_steps=0" in result.stderr
+    (metrics,) = tmp_path.glob("*/metrics.json")
+    assert metrics.parent.name == "1" and json.loads(metrics.read_text())["global_step"] == 1
 
 
 def test_two_process_ddp_on_cpu_syncs_metrics(cache, tmp_path):

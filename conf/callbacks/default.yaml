@@ -11,6 +11,11 @@ model_checkpoint:
   save_top_k: 1
   filename: best-{epoch:03d}-{step:06d}
   auto_insert_metric_name: false
+  # Save at the end of each validation, before last.ckpt records this callback's state (superdepth.callbacks.
+  # LastCheckpoint); Lightning's default saves at the end of the training epoch when validation runs once per
+  # epoch, after last.ckpt was written, so last.ckpt named a best file already deleted and a resume tested the
+  # last weights instead.
+  save_on_train_epoch_end: false
 # Learning rate per epoch into the loggers (left out with logger=null).
 lr_monitor:
   _target_: lightning.pytorch.callbacks.LearningRateMonitor

@@ -2,18 +2,22 @@
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from pathlib import Path
 from typing import Any
 
 import lightning.pytorch as pl
-from lightning.pytorch.callbacks import RichProgressBar
+from lightning.pytorch.callbacks import Checkpoint, RichProgressBar
+from lightning.pytorch.utilities.exceptions import SIGTERMException
 
 __all__ = ["LastCheckpoint", "RunClock", "StepProgressBar"]
 
+log = logging.getLogger(__name__)
 
-class LastCheckpoint(pl.Callback):
+
+class LastCheckpoint(Checkpoint):
     """Keep ``<dirpath>/last.ckpt`` at the state a run reached, whatever ended it, so ``ckpt_path=last`` resumes.
 
     - ``max_steps`` reached mid-epoch: saved in ``on_train_batch_end`` of the last step, while the loops still
@@ -29,6 +33,13 @@ class LastCheckpoint(pl.Callback):
     checkpoint IO (``superdepth.checkpoint_io.AtomicCheckpointIO`` in ``superdepth.train``).
 
     Unlike Lightning's ``OnExceptionCheckpoint``, it does not make a later ``fit()`` resume implicitly.
+
+    A ``Checkpoint`` subclass, so that Lightning runs it after the ``ModelCheckpoint`` (it moves checkpoint callbacks
+    to the end of the list, in their order): the state each ``last.ckpt`` records then names the best checkpoint of
+    the validation just done, not the one ``ModelCheckpoint`` is about to delete, and a resumed run tests its best
+    weights. ``ModelCheckpoint`` must save in ``on_validation_end`` for that (``save_on_train_epoch_end: false``,
+    conf/callbacks/default.yaml): by default it saves in ``on_train_epoch_end``, after this callback's validation
+    save, when validation runs once per epoch.
     """
 
     def __init__(self, dirpath: str | Path, every_n_train_steps: int | None = None) -> None:
@@ -56,6 +67,17 @@ class LastCheckpoint(pl.Callback):
         self._save(trainer)
 
     def on_exception(self, trainer: pl.Trainer, pl_module: pl.LightningModule, exception: BaseException) -> None:
+        if trainer.world_size > 1 and not isinstance(exception, SIGTERMException):
+            # Saving is collective (a barrier): an exception of one rank alone (out of memory on one GPU, a bad
+            # file) would wait there for ever while the others wait in the gradient all-reduce. Lightning raises a
+            # SIGTERM on every rank together; anything else leaves the last validation's or periodic last.ckpt.
+            log.warning(
+                "%s on one of %d processes: last.ckpt is not rewritten (it holds step %s); resume from it",
+                type(exception).__name__,
+                trainer.world_size,
+                self._saved_at_step if self._saved_at_step is not None else "of the last save",
+            )
+            return
         self._save(trainer)
 
 

@@ -61,9 +61,19 @@ def _accelerator(trainer_cfg: DictConfig) -> str:
 
 def resolve_trainer_precision(cfg: DictConfig, capabilities: Mapping[str, Any] | None = None) -> str:
     """Replace ``trainer.precision=auto`` in ``cfg`` (in place) with the concrete precision; returns the precision.
+    ``16-mixed`` on the CPU becomes ``bf16-mixed``, which is what Lightning runs there (with a warning only), so
+    that the run's config and ``metrics.json`` record the precision it trained in.
 
     Raises :class:`superdepth.errors.ConfigError` for ``auto`` on an accelerator other than the CPU."""
     precision = OmegaConf.select(cfg, "trainer.precision")
+    if str(precision) in ("16-mixed", "16") and _accelerator(cfg.trainer) == "cpu":
+        log.warning(
+            "trainer.precision=%s on the CPU: Lightning trains in bf16-mixed there (no float16 autocast on the CPU); "
+            "recorded as bf16-mixed",
+            precision,
+        )
+        cfg.trainer.precision = "bf16-mixed"
+        return "bf16-mixed"
     if str(precision) != AUTO:
         return str(precision)
     accelerator = _accelerator(cfg.trainer)

@@ -242,7 +242,13 @@ class SuperDepthModule(pl.LightningModule):
                 cx = (width - 1) - cx - self.disparity_offset * width
             self.intrinsics.copy_(torch.stack([K[0, 0] / width, K[1, 1] / height, cx / width, K[1, 2] / height]))
         loss, terms, disparities = self.objective(batch)
-        if not torch.isfinite(loss):
+        finite = bool(torch.isfinite(loss))
+        trainer = self._trainer
+        if trainer is not None and trainer.world_size > 1:
+            # Decided by all processes together: a rank that stopped alone would leave the others waiting in the
+            # gradient all-reduce. One scalar all-reduce per step.
+            finite = trainer.strategy.reduce_boolean_decision(finite, all=True)
+        if not finite:
             return self._handle_nonfinite({"loss": loss.detach(), **terms})
         batch_size = image.shape[0]
         self.log_dict({f"train/{k}": v for k, v in terms.items()}, batch_size=batch_size, sync_dist=False)
@@ -277,7 +283,10 @@ class SuperDepthModule(pl.LightningModule):
 
     def _handle_nonfinite(self, terms: Mapping[str, torch.Tensor]) -> None:
         listing = ", ".join(f"{k}={float(v):.4g}" for k, v in sorted(terms.items()))
-        message = f"non-finite training loss at global step {self.global_step} (epoch {self.current_epoch}): {listing}"
+        where = "" if not bool(torch.isfinite(terms["loss"])) else " on another process (this one's terms follow)"
+        message = (
+            f"non-finite training loss{where} at global step {self.global_step} (epoch {self.current_epoch}): {listing}"
+        )
         trainer = self._trainer  # None outside a Trainer (the property would raise)
         if self.on_nonfinite == "skip" and (trainer is None or trainer.world_size == 1):
             log.warning("skipping the batch (model.on_nonfinite=skip): %s", message)

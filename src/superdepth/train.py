@@ -183,6 +183,16 @@ def _fit_and_test(cfg: DictConfig, run_dir: Path, ckpt_path: Any) -> dict[str, A
 
     best = checkpoint.best_model_path or None
     tested_ckpt = best if best and Path(best).is_file() else None
+    if best and tested_ckpt is None:
+        # A run folder moved or pruned by hand, or a last.ckpt written before 2026-12-22 (it named the best file
+        # before the one its validation had just made, and ModelCheckpoint had deleted it).
+        log.warning(
+            "the best checkpoint %s is missing: testing the last weights instead (metrics.json names last.ckpt); "
+            "the best-*.ckpt files in %s are %s",
+            best,
+            ckpt_dir,
+            sorted(p.name for p in ckpt_dir.glob("best-*.ckpt")) or "none",
+        )
     test_metrics: dict[str, float] = {}
     if has_depth_gt:
         test_results = trainer.test(

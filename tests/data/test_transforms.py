@@ -147,3 +147,25 @@ def test_colour_augmentation_is_godards_and_identical_for_all_views():
     assert torch.equal(untouched["image"], base)
     with pytest.raises(ValueError, match="brightness_range"):
         ColourAugmentation(brightness_range=(2.0, 0.5))
+
+
+def test_each_process_draws_its_own_colour_augmentation():
+    from types import SimpleNamespace
+
+    from superdepth.data.datamodule import KittiDataModule
+
+    batch = {"image": torch.rand(4, 3, 8, 16, generator=torch.Generator().manual_seed(0))}
+    augmented = []
+    for rank in (0, 1):
+        module = KittiDataModule(layout="raw", root="unused", augment={"colour": {"probability": 1.0}}, seed=3)
+        module.trainer = SimpleNamespace(world_size=2, global_rank=rank)
+        torch.manual_seed(7)  # what seed_everything gives every rank alike
+        augmented.append(module.augment_batch(batch)["image"])
+    # Two ranks, different samples each: the draws must differ too (they were the same, rank for rank).
+    assert not torch.allclose(augmented[0], augmented[1])
+    # One process keeps torch's global generator, as every run before: the same seed, the same draws.
+    module.trainer = SimpleNamespace(world_size=1, global_rank=0)
+    torch.manual_seed(7)
+    first = module.augment_batch(batch)["image"]
+    torch.manual_seed(7)
+    torch.testing.assert_close(module.augment_batch(batch)["image"], first)

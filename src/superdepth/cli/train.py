@@ -9,14 +9,21 @@ from __future__ import annotations
 import sys
 
 import hydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from superdepth.cli.config_help import answer_help
 from superdepth.config import CONF_DIR
-from superdepth.errors import report_user_errors
+from superdepth.errors import SuperDepthError, report_user_errors
 from superdepth.extras import require
 
-__all__ = ["main"]
+__all__ = ["SweepJobError", "main"]
+
+
+class SweepJobError(RuntimeError):
+    """A point of a Hydra multirun refused its configuration; the other points still run."""
+
 
 # conf/hydra/launcher/slurm.yaml and the plugin's own launcher configs.
 SUBMITIT_LAUNCHERS = ("slurm", "submitit_slurm", "submitit_local")
@@ -29,7 +36,16 @@ def _hydra_main(cfg: DictConfig) -> float | None:
     # Hydra's own override errors answer without it.
     from superdepth.train import run
 
-    result = run(cfg)
+    try:
+        result = run(cfg)
+    except SuperDepthError as error:
+        if HydraConfig.get().mode != RunMode.MULTIRUN:
+            raise  # one line and status 2 (report_user_errors)
+        # One bad point of a sweep: Hydra records an Exception as that job's failure, runs the other points and
+        # fails the sweep at the end; a SystemExit (report_user_errors' status 2) would end the sweep here.
+        message = " ".join(str(error).split("\n"))
+        print(f"superdepth-train: error: {message}", file=sys.stderr)
+        raise SweepJobError(f"job {HydraConfig.get().job.num}: {message}") from None
     # The return value is what Hydra's sweepers optimise: lower abs_rel is better.
     return result["test"].get("abs_rel")
 

@@ -246,6 +246,7 @@ class KittiDataModule(LightningDataModule):
         self.world = dict(world) if world is not None else None
         self.world_root = Path(world_root).expanduser() if world_root is not None else None
         self.seed = int(seed)
+        self._colour_generator: torch.Generator | None = None  # per process, made at the first multi-process batch
         self.validate = bool(validate)
         self.rectification_check = bool(rectification_check)
         self.rectification_tolerance_px = float(rectification_tolerance_px)
@@ -479,7 +480,18 @@ class KittiDataModule(LightningDataModule):
         """Colour-augment a device batch (identical for all views of a sample); a no-op without augmentation."""
         if self.colour_augmentation is None:
             return batch
-        return self.colour_augmentation(batch)
+        return self.colour_augmentation(batch, generator=self._colour_draws())
+
+    def _colour_draws(self) -> torch.Generator | None:
+        """The colour draws' generator: ``None`` (torch's global one, seeded by ``seed``) for one process, as
+        every run so far trained; one per rank for several, since every rank has the same global seed and would
+        draw the same gamma, brightness and colour for its own, different samples."""
+        trainer = self.trainer
+        if trainer is None or trainer.world_size <= 1:
+            return None
+        if self._colour_generator is None:
+            self._colour_generator = torch.Generator().manual_seed(self.seed + 1000 * trainer.global_rank + 1)
+        return self._colour_generator
 
     def on_after_batch_transfer(self, batch: Any, dataloader_idx: int) -> Any:
         trainer = self.trainer

@@ -228,17 +228,19 @@ class ColourAugmentation(nn.Module):
         self.probability = probability
 
     def sample_parameters(self, batch_size: int, device: torch.device, generator: torch.Generator | None = None):
-        """Per-sample ``gamma`` (B,), ``brightness`` (B,), ``colour`` (B, 3) and ``apply`` (B,) bool."""
+        """Per-sample ``gamma`` (B,), ``brightness`` (B,), ``colour`` (B, 3) and ``apply`` (B,) bool on ``device``;
+        drawn on ``generator``'s device (a CPU generator serves a GPU batch: a few numbers per sample)."""
+        draw_on = generator.device if generator is not None else device
 
         def uniform(shape, bounds):
             low, high = bounds
-            return low + (high - low) * torch.rand(shape, device=device, generator=generator)
+            return low + (high - low) * torch.rand(shape, device=draw_on, generator=generator)
 
         gamma = uniform((batch_size,), self.gamma_range)
         brightness = uniform((batch_size,), self.brightness_range)
         colour = uniform((batch_size, 3), self.colour_range)
-        apply = torch.rand((batch_size,), device=device, generator=generator) < self.probability
-        return gamma, brightness, colour, apply
+        apply = torch.rand((batch_size,), device=draw_on, generator=generator) < self.probability
+        return tuple(t.to(device) for t in (gamma, brightness, colour, apply))
 
     def forward(self, batch: Mapping[str, object], generator: torch.Generator | None = None) -> dict[str, object]:
         """Augment ``batch`` (``image`` ``(B, 3, H, W)``, ``context`` ``(B, N, 3, H, W)``, ...); returns a new dict."""
