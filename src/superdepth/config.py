@@ -54,8 +54,8 @@ def quiet_known_warnings() -> None:
     filtered. Hydra configures the root logger, and Lightning adds its own console handler on top, so each
     message would print twice: Lightning's handler goes, its records still reach Hydra's console and log file.
     """
+    # torch's LeafSpec is @deprecated(category=FutureWarning); only that category, only that message.
     warnings.filterwarnings("ignore", message=r".*LeafSpec.*", category=FutureWarning)
-    warnings.filterwarnings("ignore", message=r".*LeafSpec.*", category=DeprecationWarning)
     for name in ("lightning", "lightning.pytorch", "lightning.fabric"):
         logger = logging.getLogger(name)
         for handler in list(logger.handlers):

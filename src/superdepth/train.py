@@ -50,7 +50,12 @@ from superdepth.checkpoint import (
     load_checkpoint,
     saved_config,
 )
-from superdepth.checkpoint_io import AtomicCheckpointIO, choose_resume_checkpoint, remove_stale_partials
+from superdepth.checkpoint_io import (
+    AtomicCheckpointIO,
+    choose_resume_checkpoint,
+    remove_stale_partials,
+    write_atomic,
+)
 from superdepth.config import check_train_config, config_summary, quiet_known_warnings
 from superdepth.errors import ConfigError
 from superdepth.host import host_summary
@@ -235,7 +240,9 @@ def _fit_and_test(cfg: DictConfig, run_dir: Path, ckpt_path: Any) -> dict[str, A
         "config": config_summary(cfg),
     }
     if trainer.is_global_zero:
-        (run_dir / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
+        # Atomic: a table driver takes a run with a metrics.json for finished, so a kill mid-write must leave none.
+        text = json.dumps(result, indent=2) + "\n"
+        write_atomic(run_dir / "metrics.json", lambda file: file.write(text.encode()))
         print_run_summary(result, run_dir)
     return result
 

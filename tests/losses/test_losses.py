@@ -136,6 +136,16 @@ def test_occlusion_regularization_is_mean_absolute_disparity() -> None:
     assert occlusion_regularization(disparity).item() == pytest.approx(0.3)
 
 
+def test_occlusion_regularization_of_float16_disparity_survives_a_large_loss_scale() -> None:
+    # fp16 autocast (16-mixed, the V100 setting) hands the term float16 disparity; GradScaler starts at 2^16.
+    disparity = torch.full((1, 1, 4, 4), 0.1, dtype=torch.float16, requires_grad=True)
+    term = occlusion_regularization(disparity)
+    assert term.dtype == torch.float32
+    (term * 2.0**17).backward()
+    assert torch.isfinite(disparity.grad).all() and disparity.grad.dtype == torch.float16
+    assert float(disparity.grad[0, 0, 0, 0]) == pytest.approx(2.0**17 / 16)
+
+
 def test_regularizers_reject_bad_shapes() -> None:
     with pytest.raises(ValueError, match=r"\(B, 1, H, W\)"):
         occlusion_regularization(torch.rand(1, 2, 4, 4))

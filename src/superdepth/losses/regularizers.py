@@ -65,7 +65,8 @@ def occlusion_regularization(disparity: Tensor) -> Tensor:
         disparity: (B, 1, H, W) disparity, fraction of image width.
 
     Returns:
-        Scalar tensor.
+        Scalar float32 tensor, also under autocast: a float16 mean would make its gradient the loss scale itself
+        (times the weight over the levels), which overflows float16 from GradScaler's initial 2^16 on.
     """
     _check_disparity(disparity)
-    return disparity.abs().mean()
+    return disparity.float().abs().mean()
