@@ -356,6 +356,8 @@ def test_resolution_not_multiple_of_32_is_refused_before_any_data_is_read(tmp_pa
         ("seed=abc", "seed='abc': must be an integer"),
         ("data.batch_size=0", "data.batch_size=0: must be a positive integer"),
         ("trainer.max_steps=2.5", "trainer.max_steps=2.5: must be -1 or a positive integer"),
+        # Lightning's own refusal was a bare AssertionError, after the run folder was made.
+        ("trainer.max_epochs=2.5", "trainer.max_epochs=2.5: must be null, -1 or a positive integer"),
         ("checkpoint_every_n_steps=0", "checkpoint_every_n_steps=0: must be null or a positive integer"),
     ],
 )

@@ -132,6 +132,12 @@ def check_train_config(cfg: DictConfig) -> None:
     _check_value(cfg, "data.batch_size", _is_positive_int, "a positive integer")
     _check_value(cfg, "trainer.max_steps", lambda v: _is_int(v) and (v == -1 or v > 0), "-1 or a positive integer")
     _check_value(
+        cfg,
+        "trainer.max_epochs",
+        lambda v: v is None or (_is_int(v) and (v == -1 or v > 0)),
+        "null, -1 or a positive integer",
+    )
+    _check_value(
         cfg, "checkpoint_every_n_steps", lambda v: v is None or _is_positive_int(v), "null or a positive integer"
     )
     _check_value(cfg, "overwrite", lambda v: v is None or isinstance(v, bool), "true or false")

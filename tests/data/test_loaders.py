@@ -209,6 +209,7 @@ def test_datamodule_colour_augments_only_in_training(raw_root, tmp_path):
     class FakeTrainer:
         training = True
         global_rank = 0
+        world_size = 1
 
     assert dm.on_after_batch_transfer(batch, 0) is batch  # no trainer attached: untouched
     dm.trainer = FakeTrainer()
