@@ -251,3 +251,31 @@ def test_worker_seeding_is_deterministic(raw_root, tmp_path):
     first = flips(seed=3)
     assert flips(seed=3) == first and 0 < sum(first) < len(first)
     assert flips(seed=4) != first
+
+
+def test_a_mid_epoch_resume_with_other_batches_or_processes_says_its_position_is_not_exact(raw_root, tmp_path, caplog):
+    from types import SimpleNamespace
+
+    split_dir = tmp_path / "splits"
+    write_split(split_dir / "train_files.txt", [f"{DRIVE_A} {f} l" for f in range(4)])
+
+    def module(batch_size):
+        return KittiDataModule(root=raw_root, split_dir=split_dir, val_split=None, test_split=None, height=H,
+                               width=W, batch_size=batch_size, num_workers=0, pin_memory=False)  # fmt: skip
+
+    progress = SimpleNamespace(current=SimpleNamespace(processed=1))
+    written = module(2)
+    written.trainer = SimpleNamespace(world_size=1, global_rank=0, fit_loop=SimpleNamespace(
+        epoch_loop=SimpleNamespace(batch_progress=progress)))  # fmt: skip
+    state = written.state_dict()
+    assert state == {"train_batches_processed": 1, "train_batch_per_process": 2, "train_processes": 1}
+    same = module(2)
+    same.load_state_dict(state)
+    with caplog.at_level("WARNING", logger="superdepth.data.datamodule"):
+        assert len(list(same.train_dataloader())) == 1  # 4 samples, 1 batch of 2 done: 1 left
+    assert "position" not in caplog.text
+    other = module(1)
+    other.load_state_dict(state)
+    with caplog.at_level("WARNING", logger="superdepth.data.datamodule"):
+        other.train_dataloader()
+    assert "checkpoint was written with 1 of 2" in caplog.text and "repeats or skips some samples" in caplog.text

@@ -265,6 +265,7 @@ class KittiDataModule(LightningDataModule):
         self.resized_cache_dir = Path(resized_cache_dir).expanduser() if resized_cache_dir else None
         self.datasets: dict[str, Dataset] = {}
         self._resume_batches = 0
+        self._resume_layout: tuple[int, int] | None = None  # (per-process batch, processes) of the checkpoint
 
     @property
     def has_depth_gt(self) -> bool:
@@ -433,6 +434,14 @@ class KittiDataModule(LightningDataModule):
         drop_last = stage == "train" and -(-len(dataset) // world_size) > batch_size
         sampler = EpochSampler(len(dataset), shuffle=shuffle, seed=self.seed, pad=stage == "train")
         if stage == "train" and self._resume_batches:
+            if self._resume_layout is not None and self._resume_layout != (batch_size, world_size):
+                old_batch, old_world = self._resume_layout
+                log.warning(
+                    "resumed mid-epoch with %d process(es) of %d samples, but the checkpoint was written with %d of "
+                    "%d: the position in this epoch's data order is %d batches of the new size, so the rest of this "
+                    "epoch repeats or skips some samples; the epochs after it are exact",
+                    world_size, batch_size, old_world, old_batch, self._resume_batches,
+                )  # fmt: skip
             batches_per_epoch = len(sampler) // batch_size if drop_last else -(-len(sampler) // batch_size)
             # A checkpoint at the end of an epoch resumes with the next one: nothing to skip.
             if self._resume_batches < batches_per_epoch:
@@ -458,10 +467,17 @@ class KittiDataModule(LightningDataModule):
         trainer = self.trainer
         if trainer is None:
             return {}
-        return {"train_batches_processed": int(trainer.fit_loop.epoch_loop.batch_progress.current.processed)}
+        return {
+            "train_batches_processed": int(trainer.fit_loop.epoch_loop.batch_progress.current.processed),
+            # The batches' size and count of processes: a resume with others cannot find the position exactly.
+            "train_batch_per_process": self.per_process_batch_size(trainer.world_size),
+            "train_processes": int(trainer.world_size),
+        }
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self._resume_batches = int(state_dict.get("train_batches_processed", 0))
+        layout = (state_dict.get("train_batch_per_process"), state_dict.get("train_processes"))
+        self._resume_layout = (int(layout[0]), int(layout[1])) if None not in layout else None
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", shuffle=True)

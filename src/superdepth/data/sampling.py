@@ -70,8 +70,10 @@ class EpochSampler(Sampler[int]):
         if world_size == 1:
             return order
         if self.pad and self.length % world_size:
-            extra = world_size - self.length % world_size
-            order = torch.cat([order, order[:extra]])
+            # Repeated whole where the dataset is smaller than the world: order[:extra] alone would leave the last
+            # ranks short (3 samples over 8 ranks padded to 6), and a rank with fewer steps hangs the others.
+            padded = -(-self.length // world_size) * world_size
+            order = order.repeat(-(-padded // self.length))[:padded]
         return order[rank::world_size]
 
     def __iter__(self) -> Iterator[int]:
