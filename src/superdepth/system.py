@@ -418,8 +418,8 @@ class SuperDepthModule(pl.LightningModule):
     def _load_from_state_dict(self, state_dict: dict[str, Any], prefix: str, *args: Any, **kwargs: Any) -> None:
         # Checkpoints written before the intrinsics were recorded load with them unknown (zeros), as untrained.
         state_dict.setdefault(prefix + "intrinsics", torch.zeros(4))
-        # Those written before the disparity offset was recorded were trained on pairs that share one K (all that
-        # the loaders then gave depth for): offset 0.
+        # Those written before the disparity offset was recorded load with 0, the offset every depth was then made
+        # with (exact for KITTI and the synthetic world, whose views share one K).
         state_dict.setdefault(prefix + "disparity_offset", torch.zeros(()))
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 

@@ -186,8 +186,7 @@ def aggregate_seeds(
     ``None`` for one seed, which prints no spread) and ``<key>_per_seed`` the values; ``seeds`` lists the seeds.
     Other fields are taken from the group's first row; ``runs`` lists every member's ``seed`` and ``run_dir`` (and
     its ``global_step``, ``wall_time_s``, ``host``, ``precision``, ``code`` and ``finished_at`` where it has
-    them). A run without a value for
-    a key (``None``) makes that mean ``None``.
+    them). A run without a value for a key (``None``) makes that mean ``None``.
     """
     groups: dict[Any, list[Mapping[str, Any]]] = {}
     for run in runs:
