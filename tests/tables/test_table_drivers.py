@@ -6,6 +6,7 @@ training step per run: the numbers are meaningless, the files, rows, reuse and b
 
 from __future__ import annotations
 
+import argparse
 import json
 import shlex
 import shutil
@@ -550,3 +551,33 @@ def test_a_run_whose_config_is_refused_stops_the_driver_before_anything_trains(t
     assert "Could not override 'trainer.max_step'" in caplog.text
     status = resolution_sweep.main(["--runs-dir", str(tmp_path / "runs"), "--no-progress", "--resolutions", "100x32"])
     assert status == 2 and "Could not find 'resolution/100x32'" in caplog.text
+
+
+def test_the_odometry_drivers_help_shows_values_it_accepts(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        odometry_table.main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "e.g. synthetic_odometry or kitti_odometry" in text and "(e.g. eval.snippet_length=3)" in text
+    # The examples shown are ones the driver takes (the depth tables' eval.post_process=true is refused here).
+    assert odometry_table.main(["--runs-dir", str(tmp_path), "--dry-run", "eval.snippet_length=3"]) == 0
+    assert odometry_table.main(["--runs-dir", str(tmp_path), "--dry-run", "eval.post_process=true"]) == 1
+
+
+def test_the_published_output_spelt_another_way_still_writes_its_run_records(tmp_path, monkeypatch):
+    from superdepth.tables.driver import run_driver
+
+    monkeypatch.chdir(tmp_path)
+    seen = []
+
+    def write(result, cfg, command, wall_time_s):
+        seen.append(cfg.records_dir)
+        return []
+
+    def build(cfg, overrides, dry_run, progress):
+        return None if dry_run else {"rows": []}
+
+    for output in ("results/ablation", "./results/ablation", str(tmp_path / "results" / "ablation")):
+        argv = ["--output", output, "--runs-dir", str(tmp_path / "runs")]
+        parser = argparse.ArgumentParser()
+        assert run_driver("ablation", "ablation_table", parser, ("output",), build, write, str, argv) == 0
+    assert seen == ["results/ablation_runs"] * 3

@@ -9,7 +9,7 @@ import io
 import logging
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -38,9 +38,14 @@ log = logging.getLogger(__name__)
 TABLES_DIR = CONF_DIR / "tables"
 
 
-def add_common_arguments(parser: argparse.ArgumentParser) -> None:
-    """Flags every driver takes; each replaces the key of the same name in its ``conf/tables/*.yaml``."""
-    parser.add_argument("--data", help="data config group (conf/data), e.g. synthetic or kitti_eigen")
+def add_common_arguments(
+    parser: argparse.ArgumentParser,
+    data_examples: str = "synthetic or kitti_eigen",
+    eval_example: str = "eval.post_process=true",
+) -> None:
+    """Flags every driver takes; each replaces the key of the same name in its ``conf/tables/*.yaml``.
+    ``data_examples`` / ``eval_example``: what the help shows, values that this driver accepts."""
+    parser.add_argument("--data", help=f"data config group (conf/data), e.g. {data_examples}")
     parser.add_argument("--trainer", help="trainer config group (conf/trainer), e.g. cpu, gpu, ddp_8xv100")
     parser.add_argument(
         "--schedule",
@@ -74,7 +79,7 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
         nargs="*",
         metavar="KEY=VALUE",
         help="Hydra overrides added to every training run (they win over the driver's own); "
-        "eval.KEY=VALUE changes the evaluation protocol instead (e.g. eval.post_process=true)",
+        f"eval.KEY=VALUE changes the evaluation protocol instead (e.g. {eval_example})",
     )
 
 
@@ -152,10 +157,12 @@ def run_driver(
     write: Callable[[Any, DictConfig, str, float], list[str]],
     render: Callable[[Any], str],
     argv: Sequence[str] | None = None,
+    help_examples: Mapping[str, str] | None = None,
 ) -> int:
     """The body of every driver's ``main``: parse, load ``conf/tables/<table>.yaml``, train or reuse and
-    evaluate (``build(cfg, overrides, dry_run=, progress=)``), write the files, print the table; exit status."""
-    add_common_arguments(parser)
+    evaluate (``build(cfg, overrides, dry_run=, progress=)``), write the files, print the table; exit status.
+    ``help_examples``: :func:`add_common_arguments`' examples for this driver."""
+    add_common_arguments(parser, **dict(help_examples or {}))
     given = list(argv) if argv is not None else sys.argv[1:]
     args = parser.parse_args(given)
     configure_logging()
@@ -168,7 +175,10 @@ def run_driver(
             # A draft (a smoke run, a changed setting) never replaces the published tables of results/.
             cfg.output = str(Path(cfg.runs_dir) / Path(published).name)
         # A published table records each run as it is evaluated; a draft records none.
-        cfg.records_dir = str(records_dir_for(cfg.output)) if str(cfg.output) == published else None
+        # The same folder however it is spelt (./results/ablation): a published table without its records could
+        # not be rebuilt on another machine.
+        is_published = Path(str(cfg.output)).resolve() == Path(published).resolve()
+        cfg.records_dir = str(records_dir_for(published)) if is_published else None
         if args.restore_runs is not None:
             records = args.restore_runs or str(records_dir_for(published))
             restored = restore_run_records(records, cfg.runs_dir)

@@ -455,4 +455,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         write_odometry_table,
         lambda result: markdown_table(ODOMETRY_COLUMNS, result.get("rows") or odometry_rows(result["evaluation"])),
         argv,
+        # The evaluation data is in the odometry layout, and its protocol is the odometry one.
+        help_examples={
+            "data_examples": "synthetic_odometry or kitti_odometry",
+            "eval_example": "eval.snippet_length=3",
+        },
     )
