@@ -166,6 +166,7 @@ def test_fit_writes_checkpoints_metrics_and_a_loadable_checkpoint(cache, tmp_pat
     assert set(metrics["test"]) >= {"abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3"}
     assert metrics["test"] == result["test"] and metrics["global_step"] == 4
     assert metrics["constant_depth_baseline"]["abs_rel"] > 0
+    assert metrics["constant_depth_baseline"]["protocol"] == {"crop": "garg", "min_depth": 1e-3, "max_depth": 80.0}
     assert metrics["config"]["resolution"] == "128x64"
     assert metrics["train_batch"] == {"total": 2, "per_process": 2, "processes": 1}
     # Which code made it and when: this checkout's commit (git describe, -dirty with local changes), a UTC time.

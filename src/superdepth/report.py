@@ -23,12 +23,13 @@ def _test_ground_truths(datamodule: Any) -> list[torch.Tensor]:
     return [dataset[i]["gt_depth"].reshape(dataset[i]["gt_depth"].shape[-2:]).float() for i in range(len(dataset))]
 
 
-def constant_depth_baseline(datamodule: Any, metrics_cfg: Mapping[str, Any]) -> dict[str, float]:
+def constant_depth_baseline(datamodule: Any, metrics_cfg: Mapping[str, Any]) -> dict[str, Any]:
     """Eigen metrics of the best constant-depth predictor on the test split, for comparison.
 
     The constant is the median of all valid ground-truth depths of the split (under the same crop and
     caps), which favours the baseline: it is told the split's depth statistics. Runs in one process over
-    the whole split (no metric sync), so call it on rank 0 only.
+    the whole split (no metric sync), so call it on rank 0 only. ``protocol``: the crop and depth range it was
+    scored under.
     """
     # superdepth.metrics pulls in torchmetrics (~1.4 s): kept off the start-up of superdepth-eval
     from superdepth.metrics.depth import DepthMetrics, crop_mask
@@ -47,8 +48,10 @@ def constant_depth_baseline(datamodule: Any, metrics_cfg: Mapping[str, Any]) -> 
     metric = DepthMetrics(**dict(metrics_cfg), sync_on_compute=False)
     for gt in gts:
         metric.update(torch.full((1, 1, *gt.shape), constant), gt.reshape(1, 1, *gt.shape))
-    values = {k: float(v) for k, v in metric.compute().items()}
+    values: dict[str, Any] = {k: float(v) for k, v in metric.compute().items()}
     values["constant_depth_m"] = constant
+    # Under which protocol: a table scored under another (eval.max_depth=50) must not quote these as its own.
+    values["protocol"] = {"crop": crop, "min_depth": min_depth, "max_depth": max_depth}
     return values
 
 

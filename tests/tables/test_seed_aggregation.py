@@ -227,3 +227,19 @@ def test_the_training_notes_name_the_machine_and_precision_of_each_seed():
         "Training, seed 0 (Xeon, 2 cores, precision bf16-mixed, code af873a0c1d2e-dirty): "
         "Ours-FA 792 steps in 10.0 min.",
     ]
+
+
+def test_the_constant_depth_note_says_when_it_was_scored_under_another_protocol():
+    constant = {"constant_depth_m": 12.34, "abs_rel": 0.5, "rmse": 13.0, "a1": 0.2,
+                "protocol": {"crop": "garg", "min_depth": 1e-3, "max_depth": 80.0}}  # fmt: skip
+    same = {"crop": "garg", "min_depth": 1e-3, "max_depth": 80.0, "median_scaling": False, "post_process": False}
+    assert ablation.constant_depth_note(constant, same) == (
+        "For scale: the best constant depth (12.3 m, the split's median) scores Abs Rel 0.500, RMSE 13.000, "
+        "δ<1.25 0.200."
+    )
+    capped = {**same, "max_depth": 50.0}  # eval.max_depth=50: the table's numbers are not the note's
+    assert ablation.constant_depth_note(constant, capped).endswith(
+        "under the training runs' protocol (crop garg, 0.001-80 m), not this table's."
+    )
+    recorded_before = {k: v for k, v in constant.items() if k != "protocol"}  # metrics.json before 2026-12-22
+    assert ablation.constant_depth_note(recorded_before, capped).endswith("δ<1.25 0.200.")

@@ -37,7 +37,15 @@ from superdepth.tables.runs import (
     train_or_reuse,
 )
 
-__all__ = ["ABLATION_COLUMNS", "ablation_runs", "main", "training_notes", "training_order", "write_ablation_table"]
+__all__ = [
+    "ABLATION_COLUMNS",
+    "ablation_runs",
+    "constant_depth_note",
+    "main",
+    "training_notes",
+    "training_order",
+    "write_ablation_table",
+]
 
 log = logging.getLogger(__name__)
 
@@ -160,6 +168,22 @@ def _parent_missing(variant: DictConfig, finished: dict[str, Any]) -> bool:
     return bool(variant.get("init_from")) and finished.get(variant.init_from) is None
 
 
+def constant_depth_note(constant: Mapping[str, Any], protocol: Mapping[str, Any]) -> str:
+    """The note that puts the table in scale: the first run's ``metrics.json`` ``constant_depth_baseline``, and
+    which protocol it was scored under where that is not the table's ``protocol`` (recorded since 2026-12-22)."""
+    scored = constant.get("protocol")
+    under = ""
+    if scored and any(scored[k] != protocol.get(k) for k in scored):
+        under = (
+            f" under the training runs' protocol (crop {scored['crop']}, {scored['min_depth']:g}-"
+            f"{scored['max_depth']:g} m), not this table's"
+        )
+    return (
+        f"For scale: the best constant depth ({constant['constant_depth_m']:.1f} m, the split's median) scores "
+        f"Abs Rel {constant['abs_rel']:.3f}, RMSE {constant['rmse']:.3f}, δ<1.25 {constant['a1']:.3f}{under}."
+    )
+
+
 def write_ablation_table(
     rows: Sequence[dict[str, Any]], cfg: DictConfig, command: str, wall_time_s: float
 ) -> list[str]:
@@ -175,10 +199,7 @@ def write_ablation_table(
     ]
     constant = rows[0].get("constant_depth_baseline")
     if constant:
-        notes.append(
-            f"For scale: the best constant depth ({constant['constant_depth_m']:.1f} m, the split's median) scores "
-            f"Abs Rel {constant['abs_rel']:.3f}, RMSE {constant['rmse']:.3f}, δ<1.25 {constant['a1']:.3f}."
-        )
+        notes.append(constant_depth_note(constant, protocol))
     if len(rows[0].get("seeds") or []) > 1:  # one seed has no spread
         notes.append(
             f"Mean ± standard deviation over seeds {', '.join(str(s) for s in rows[0]['seeds'])}; bold only where a "
