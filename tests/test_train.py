@@ -372,6 +372,30 @@ def test_bad_config_values_are_refused_naming_the_key_before_any_data_is_read(tm
     assert not (tmp_path / "world").exists() and not (tmp_path / "run").exists()
 
 
+@pytest.mark.parametrize(
+    ("override", "named"),
+    [
+        (
+            "model.depth_net.max_disparity=-1",
+            "model (superdepth.networks.dispnet.DispNet): max_disparity must be > 0 (a fraction of image width), "
+            "got -1",
+        ),
+        (
+            "data.augment.flip_mode=sideways",
+            "data (superdepth.data.datamodule.KittiDataModule): data.augment.flip_mode must be one of",
+        ),
+        ("+model.depth_net.no_such_option=1", "model (superdepth.networks.dispnet.DispNet): "),
+    ],
+)
+def test_a_value_a_class_refuses_is_one_line_naming_the_node_and_the_class(cache, tmp_path, override, named):
+    # Hydra's own message spans lines and came with the whole traceback (exit 1).
+    from superdepth.errors import ConfigError
+
+    with pytest.raises(ConfigError) as refused:
+        _run(cache, tmp_path / "run", override)
+    assert str(refused.value).startswith(named) and "\n" not in str(refused.value)
+
+
 def test_a_run_dir_that_is_a_file_is_refused(tmp_path):
     from superdepth.errors import ConfigError
     from superdepth.train import run

@@ -26,6 +26,7 @@ import contextlib
 import importlib.util
 import json
 import logging
+import re
 import runpy
 import signal
 import time
@@ -36,6 +37,7 @@ from typing import Any
 import hydra
 import lightning.pytorch as pl
 from hydra.core.hydra_config import HydraConfig
+from hydra.errors import InstantiationException
 from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
 from lightning.pytorch.loggers import Logger, TensorBoardLogger
 from lightning.pytorch.utilities.exceptions import SIGTERMException
@@ -57,7 +59,7 @@ from superdepth.checkpoint_io import (
     write_atomic,
 )
 from superdepth.config import check_train_config, config_summary, quiet_known_warnings
-from superdepth.errors import ConfigError
+from superdepth.errors import ConfigError, SuperDepthError
 from superdepth.host import host_summary
 from superdepth.host_malloc import tune_from_config
 from superdepth.precision import resolve_trainer_precision
@@ -137,8 +139,8 @@ def _fit_and_test(cfg: DictConfig, run_dir: Path, ckpt_path: Any) -> dict[str, A
         _checked_checkpoint_file("init_from", cfg.init_from)
 
     pl.seed_everything(int(cfg.seed), workers=True)
-    datamodule = hydra.utils.instantiate(cfg.data)
-    module = hydra.utils.instantiate(cfg.model)
+    datamodule = _instantiate(cfg.data, "data")
+    module = _instantiate(cfg.model, "model")
     attach_config(module, cfg)
     if cfg.get("init_from"):
         loaded = initialise_from_checkpoint(module, cfg.init_from)
@@ -280,6 +282,23 @@ def _build_loggers(cfg: DictConfig, run_dir: Path) -> list[Logger]:
         hydra.utils.instantiate(node, save_dir=str(run_dir / str(node.get("save_dir") or ".")))
         for node in _logger_nodes(cfg).values()
     ]
+
+
+def _instantiate(node: DictConfig, key: str) -> Any:
+    """``hydra.utils.instantiate(node)``, where a class refuses a value (its ``ValueError`` / ``TypeError``, e.g.
+    ``model.depth_net.max_disparity=-1``, an unknown keyword) as one ``ConfigError`` naming the config node and
+    the class, instead of Hydra's message over several lines with the traceback."""
+    try:
+        return hydra.utils.instantiate(node)
+    except InstantiationException as error:
+        cause = error.__cause__
+        if isinstance(cause, SuperDepthError):
+            raise cause from None
+        if not isinstance(cause, (ValueError, TypeError)):
+            raise
+        target = re.search(r"target '([^']+)'", str(error))
+        where = f"{key} ({target.group(1)})" if target else key
+        raise ConfigError(f"{where}: {cause}") from None
 
 
 def _build_callbacks(
