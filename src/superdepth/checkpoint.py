@@ -21,7 +21,7 @@ import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from superdepth.errors import SuperDepthError
+from superdepth.errors import SuperDepthError, one_line
 from superdepth.trusted_targets import MODEL_TARGETS, check_trusted_config
 
 __all__ = [
@@ -129,10 +129,9 @@ def build_module(cfg: DictConfig, state_dict: dict[str, torch.Tensor], source: s
         module = hydra.utils.instantiate(cfg.model)
     except Exception as error:  # any failure of a checked config to build is the file's
         # Hydra's message spans lines (the target, the cause, the key): one line, as every refusal of a file.
-        detail = "; ".join(line.strip() for line in str(error).splitlines() if line.strip())
         raise CheckpointError(
             f"{source}: its stored model config does not build with this superdepth (a checkpoint of another "
-            f"version?): {detail}"
+            f"version?): {one_line(error)}"
         ) from error
     own = module.state_dict()
     mismatched = [k for k, v in state_dict.items() if k in own and tuple(own[k].shape) != tuple(v.shape)]

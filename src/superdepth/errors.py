@@ -22,7 +22,10 @@ __all__ = [
     "RunFolderError",
     "SuperDepthError",
     "USAGE_EXIT_CODE",
+    "one_line",
     "report_user_errors",
+    "user_error_line",
+    "user_error_message",
 ]
 
 USAGE_EXIT_CODE = 2
@@ -46,6 +49,22 @@ class RunFolderError(SuperDepthError, RuntimeError):
     """A run folder holds another run, or another process is writing into it."""
 
 
+def one_line(error: BaseException) -> str:
+    """An error's message over several lines (Hydra's: the target, the cause, the key) as one, parts joined by
+    ``; ``, for a refusal that prints as one line."""
+    return "; ".join(line.strip() for line in str(error).splitlines() if line.strip())
+
+
+def user_error_line(program: str, error: BaseException) -> str:
+    """How a console script prints a ``SuperDepthError``: ``<program>: error: <message on one line>``."""
+    return f"{program}: error: {user_error_message(error)}"
+
+
+def user_error_message(error: BaseException) -> str:
+    """A ``SuperDepthError``'s message with its line breaks as spaces."""
+    return " ".join(str(error).split("\n"))
+
+
 def _full_traceback_wanted() -> bool:
     return any(os.environ.get(name, "") not in ("", "0") for name in ("SUPERDEPTH_DEBUG", "HYDRA_FULL_ERROR"))
 
@@ -62,8 +81,7 @@ def report_user_errors(program: str) -> Callable[[F], F]:
             except SuperDepthError as error:
                 if _full_traceback_wanted():
                     raise
-                message = " ".join(str(error).split("\n"))
-                print(f"{program}: error: {message}", file=sys.stderr)
+                print(user_error_line(program, error), file=sys.stderr)
                 raise SystemExit(USAGE_EXIT_CODE) from None
 
         return wrapper  # type: ignore[return-value]

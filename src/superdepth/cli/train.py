@@ -15,7 +15,7 @@ from omegaconf import DictConfig
 
 from superdepth.cli.config_help import answer_help
 from superdepth.config import CONF_DIR
-from superdepth.errors import SuperDepthError, report_user_errors
+from superdepth.errors import SuperDepthError, report_user_errors, user_error_line, user_error_message
 from superdepth.extras import require
 
 __all__ = ["SweepJobError", "main"]
@@ -43,9 +43,8 @@ def _hydra_main(cfg: DictConfig) -> float | None:
             raise  # one line and status 2 (report_user_errors)
         # One bad point of a sweep: Hydra records an Exception as that job's failure, runs the other points and
         # fails the sweep at the end; a SystemExit (report_user_errors' status 2) would end the sweep here.
-        message = " ".join(str(error).split("\n"))
-        print(f"superdepth-train: error: {message}", file=sys.stderr)
-        raise SweepJobError(f"job {HydraConfig.get().job.num}: {message}") from None
+        print(user_error_line("superdepth-train", error), file=sys.stderr)
+        raise SweepJobError(f"job {HydraConfig.get().job.num}: {user_error_message(error)}") from None
     # The return value is what Hydra's sweepers optimise: lower abs_rel is better.
     return result["test"].get("abs_rel")
 

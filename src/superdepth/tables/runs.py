@@ -27,7 +27,7 @@ from typing import Any
 from hydra import compose, initialize_config_dir
 
 from superdepth.config import CONF_DIR, check_train_config, configured_world_size, per_process_batch_size
-from superdepth.errors import ConfigError
+from superdepth.errors import ConfigError, one_line
 from superdepth.run_folder import LAST_NAME, PREVIOUS_NAME
 
 __all__ = [
@@ -148,8 +148,7 @@ def check_run_config(run_dir: str | Path, overrides: Sequence[str]) -> None:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             cfg = compose("train", overrides=kept)
     except Exception as error:  # Hydra's composition and override-grammar errors: the user's overrides
-        detail = "; ".join(line.strip() for line in str(error).splitlines() if line.strip())
-        raise ConfigError(f"{run_dir}: its training config does not compose ({detail})") from None
+        raise ConfigError(f"{run_dir}: its training config does not compose ({one_line(error)})") from None
     try:
         check_train_config(cfg)
         world_size = configured_world_size(cfg)
